@@ -439,6 +439,16 @@ def _save(fig: Figure, folder: Path, name: str) -> str:
     return name
 
 
+def service_plot(study: Study, name: str, folder: Path, prefix: str) -> str:
+    """One of the study's own plots (``service.plots``, the REST service's and ``tbtss report``'s), as a file."""
+    from service import plots, results
+
+    folder.mkdir(parents=True, exist_ok=True)
+    filename = f"{prefix}-{name}.png"
+    (folder / filename).write_bytes(plots.render(results.open_study(study.path.parent, study.study_id), name))
+    return filename
+
+
 def _scale(requested: str) -> tuple[float, str]:
     variable = requested.split(":")[0]
     return (MM, "mm") if variable == "displacement" else (1.0, "m/s²")
@@ -470,28 +480,6 @@ def figure_irregularity(sample: dict, folder: Path) -> str:
     return _save(fig, folder, "fig08-irregularity.png")
 
 
-def figure_pdem_vs_mcs(ver: dict, folder: Path) -> str:
-    responses = list(ver["responses"])
-    fig = _figure(12, 7)
-    axes = fig.subplots(2, len(responses), squeeze=False)
-    t0, t1 = ver["window"]
-    for j, requested in enumerate(responses):
-        entry = ver["responses"][requested]
-        factor, unit = _scale(requested)
-        for i, name in enumerate(("mean", "std")):
-            ax = axes[i, j]
-            ax.axvspan(t0, t1, color="0.93", zorder=0)
-            ax.plot(entry["pdem"].time, getattr(entry["pdem"], name) * factor, lw=1.0,
-                    label=f"PDEM, {max(entry['sizes'])} GP points")
-            ax.plot(entry["mcs"].time, getattr(entry["mcs"], name) * factor, "--", lw=0.9,
-                    label=f"MCS, {entry['mcs'].n_samples} samples")
-            ax.set(xlabel="time [s]", ylabel=f"{name} of {_label(requested)}")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, loc="best")
-    fig.suptitle("Fig. 9: PDEM against Monte Carlo, rail at the pad (grey: the random zone passage)")
-    return _save(fig, folder, "fig09-pdem-vs-mcs.png")
-
-
 def figure_deviation(ver: dict, folder: Path) -> str:
     responses = list(ver["responses"])
     fig = _figure(12, 7.5)
@@ -520,119 +508,6 @@ def figure_deviation(ver: dict, folder: Path) -> str:
                 ax.legend(fontsize=7, ncols=2, loc="lower left")
     fig.suptitle("PDEM − MCS over the zone passage, as % of the MCS maximum (dotted: 1 %)")
     return _save(fig, folder, "fig09-deviation-over-time.png")
-
-
-def figure_sensitivity(sens: dict, study: Study, folder: Path) -> list[str]:
-    names = []
-    factors, reference = sens["factors"], sens["reference"]
-    levels = np.arange(1, sens["peak"].shape[1] + 1)
-    rail = find_response(sens["responses"], "displacement:rail.z")
-    time = study.time()
-    series = study.history(rail) * MM
-    point_factor = [str(f) for f in study.array("points", "factor")]
-    fig = _figure(13, 4.5)
-    a, b, c = fig.subplots(1, 3)
-    for q in range(series.shape[0]):
-        colour = f"C{factors.index(point_factor[q])}"
-        a.plot(time, series[q], color=colour, lw=0.4, alpha=0.6)
-        b.plot(time, series[q], color=colour, lw=0.6, alpha=0.8)
-    k = int(np.argmax(np.abs(series).max(axis=0)))
-    b.set_xlim(time[k] - 0.04, time[k] + 0.04)
-    b.set_ylim(series[:, k].min() * 1.05, series[:, k].max() * 0.7 if series[:, k].max() < 0 else 0)
-    for ax, title in ((a, "(a) the 78 cases"), (b, "(b) enlarged at the peak")):
-        ax.set(xlabel="time [s]", ylabel="rail displacement at the pad [mm]", title=title)
-        ax.grid(alpha=0.3)
-    r = sens["responses"].index(rail)
-    for f, name in enumerate(factors):
-        c.plot(levels, -sens["peak"][f, :, r] * MM, "o-", ms=3, color=f"C{f}", label=name)
-    c.set_xticks(levels, [f"S{i}" for i in levels], fontsize=7)
-    c.set(xlabel="level", ylabel="minimum rail displacement [mm]", title="(c) the peak per level")
-    c.legend(fontsize=8)
-    c.grid(alpha=0.3)
-    fig.suptitle("Fig. 10: sensitivity of the rail displacement at the pad (colour: the varied factor)")
-    names.append(_save(fig, folder, "fig10-rail-displacement.png"))
-
-    accelerations = [name for name in sens["responses"] if name.startswith("acceleration")]
-    fig = _figure(12, 8)
-    axes = fig.subplots(2, 2).ravel()
-    for ax, requested in zip(axes, accelerations, strict=False):
-        r = sens["responses"].index(requested)
-        for f, name in enumerate(factors):
-            ax.plot(levels, sens["delta"][f, :, r], "o-", ms=3, color=f"C{f}", label=name)
-        windowed = sens["windowed"].get(requested)
-        if windowed is not None:
-            for f, name in enumerate(factors):
-                ax.plot(levels, windowed["delta"][f], ":", color=f"C{f}", lw=0.9)
-        ax.axhline(0, color="k", lw=0.6)
-        ax.set_xticks(levels, [f"S{i}" for i in levels], fontsize=7)
-        extra = " (dotted: over car 1's own zone passage)" if windowed is not None else ""
-        ax.set(xlabel="level", ylabel=f"Δ of max |{requested.split(':')[1]}| [%]",
-               title=f"{_label(requested)}{extra}")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, ncols=2)
-    fig.suptitle(f"Fig. 11: Δ (Eq. 25, against S{reference}) of the peak accelerations")
-    names.append(_save(fig, folder, "fig11-accelerations.png"))
-    return names
-
-
-def _pdf(study: Study, requested: str):
-    k = study.index(requested)
-    return study.time("pdem"), study.array("pdem", "z", k), study.array("pdem", "pdf", k)
-
-
-def figure_surface(study: Study, requested: str, folder: Path, name: str) -> str:
-    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401 - registers the projection
-
-    time, z, pdf = _pdf(study, requested)
-    stats = study.statistics("pdem", requested)
-    factor, unit = _scale(requested)
-    window = _case_window(study, requested)
-    k = peak_index(stats["mean"], time, window)
-    keep = slice(max(0, k - 300), k + 300)
-    band = np.flatnonzero(pdf[keep].max(axis=0) > 1e-3 * pdf[keep].max())
-    band = slice(max(band[0] - 2, 0), band[-1] + 3)
-    stride_t = max(1, (keep.stop - keep.start) // 120)
-    t, zz, density = time[keep][::stride_t], z[band] * factor, pdf[keep, band][::stride_t] / factor
-    fig = _figure(9, 6.5)
-    ax = fig.add_subplot(projection="3d")
-    grid_t, grid_z = np.meshgrid(t, zz, indexing="ij")
-    ax.plot_surface(grid_t, grid_z, density, cmap="viridis", linewidth=0, antialiased=False)
-    ax.set(xlabel="time [s]", ylabel=_label(requested), zlabel=f"PDF [1/{unit}]",
-           title=f"Fig. 12: p(z, t) of the {_label(requested)}")
-    ax.view_init(elev=28, azim=-60)
-    return _save(fig, folder, name)
-
-
-def figure_contours(study: Study, responses: list[str], folder: Path, name: str, title: str) -> str:
-    fig = _figure(12, 8)
-    axes = fig.subplots(len(responses), 2, squeeze=False, width_ratios=(1.6, 1))
-    p = study.spec.pdem.p_target
-    for i, requested in enumerate(responses):
-        time, z, pdf = _pdf(study, requested)
-        stats = study.statistics("pdem", requested)
-        factor, unit = _scale(requested)
-        window = _case_window(study, requested)
-        k = peak_index(stats["mean"], time, window)
-        for j, keep in enumerate((slice(None), slice(max(0, k - 40), k + 40))):
-            ax = axes[i, j]
-            sub = pdf[keep]
-            band = np.flatnonzero(sub.max(axis=0) > 1e-3 * sub.max())
-            band = slice(max(band[0] - 2, 0), band[-1] + 3)
-            t, zz, density = time[keep], z[band] * factor, sub[:, band] / factor
-            top = float(np.quantile(density[density > 0], 0.995))
-            filled = ax.contourf(t, zz, np.clip(density, 0, top).T, levels=np.linspace(0, top, 14), cmap="Blues",
-                                 extend="max")
-            ax.plot(t, stats["mean"][keep] * factor, "k", lw=0.9, label="mean")
-            ax.plot(t, stats["lower"][keep] * factor, "C3--", lw=0.8, label=f"bounds, p = {p:g}")
-            ax.plot(t, stats["upper"][keep] * factor, "C3--", lw=0.8)
-            if j == 1:
-                ax.plot(time[k], stats["mean"][k] * factor, "ko", ms=3)
-            ax.set(xlabel="time [s]", ylabel=_label(requested),
-                   title="enlarged at the peak of the mean" if j else requested)
-            fig.colorbar(filled, ax=ax, label=f"PDF [1/{unit}]")
-        axes[i, 0].legend(fontsize=8, loc="lower right")
-    fig.suptitle(title)
-    return _save(fig, folder, name)
 
 
 def figure_bounds_convergence(case: dict, time: np.ndarray, folder: Path) -> str:
@@ -905,7 +780,8 @@ def _verification_section(study: Study, ver: dict, figures: Path, img) -> list[s
              "|PDEM − MCS|, as a percentage of the largest |MCS value| in it (the pipeline's `comparison`); the "
              "MCS standard errors are normalised the same way. PDEM at n < "
              f"{n_design} re-solves the GDEE on the first n stored points, which are the n-point GP set.", "",
-             img(figure_pdem_vs_mcs(ver, figures), "PDEM against MCS"), "",
+             *[img(service_plot(study, f"pdem-vs-mcs-{k}", figures, "fig09"), "PDEM against MCS") + "\n"
+               for k in range(len(study.spec.responses))],
              img(figure_deviation(ver, figures), "deviation over time"), ""]
     rows = []
     for requested, entry in ver["responses"].items():
@@ -970,7 +846,10 @@ def _sensitivity_section(study: Study, sens: dict, figures: Path, img) -> list[s
              f"{len(factors)} factors × {n_levels} levels of Table 1 (as reconstructed), the others at S{reference}, "
              f"the {len(study.spec.train.car_list())}-car train at {study.spec.speed_kmh:g} km/h. Δ (Eq. 25) of the "
              f"peak |response| over the whole run, against S{reference}; for the car body also over the time its "
-             "own wheels are on the random zone (dotted in Fig. 11).", "", *[img(name, "sensitivity") for name in figure_sensitivity(sens, study, figures)], ""]
+             "own wheels are on the random zone (table).", "",
+             img(service_plot(study, "histories-0", figures, "fig10a"), "the 78 rail displacement histories"), "",
+             *[img(service_plot(study, f"sensitivity-{k}", figures, "fig10c" if k == 0 else "fig11"), requested) + "\n"
+               for k, requested in enumerate(study.spec.responses)]]
     header = ["response", *[f"{f}: S1 / S{n_levels}" for f in factors], "ranking (max \\|Δ\\|)"]
     rows = []
     for r, requested in enumerate(sens["responses"]):
@@ -1042,25 +921,19 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
 def _case_section(study: Study, case: dict, figures: Path, img) -> list[str]:
     n = study.spec.design.n
     p = study.spec.pdem.p_target
-    body = [r for r in case["responses"] if "car1.body" in r]
-    rail = [r for r in case["responses"] if "rail." in r]
-    below = [r for r in case["responses"] if "ballast." in r or "subgrade." in r]
+    responses = study.spec.responses
+    prefix = {r: "fig13" if "car1.body" in r else "fig14" if "rail." in r else "fig-case" for r in responses}
+    surface = responses.index(find_response(responses, "acceleration:car1.body.z"))
     lines = ["## 4. Case study (Section 3.3, Figs. 12–14)", "",
-             f"8 cars at {study.spec.speed_kmh:g} km/h; k_pc, c_pc, k_b, k_s random per 15 m section (s = "
-             f"{study.spec.random_parameters.dimension}), Eq. 11 correlation (R_max 0.6, R_min 0), Table 2 as "
-             f"reconstructed; {n} GP points with equal probabilities; p_target = {p:g}. The car body is car 1 (a "
-             "motor car); its peak is taken while its own wheels are on the random zone, the track's over the "
-             "train's passage of the zone.", "",
-             img(figure_surface(study, find_response(study.spec.responses, "acceleration:car1.body.z"), figures, "fig12-pdf-surface-car-body.png"),
-                 "PDF surface"), "",
-             img(figure_contours(study, body, figures, "fig13-car-body.png",
-                                 "Fig. 13: car body of car 1, PDF contours with the mean and the bounds"), "car body"),
-             "",
-             img(figure_contours(study, rail, figures, "fig14-rail.png",
-                                 "Fig. 14: rail at the pad, PDF contours with the mean and the bounds"), "rail"), "",
-             img(figure_contours(study, below, figures, "fig-case-ballast-subgrade.png",
-                                 "Ballast and subgrade under the pad, PDF contours with the mean and the bounds"),
-                 "ballast and subgrade"), ""]
+             f"{len(study.spec.train.car_list())} cars at {study.spec.speed_kmh:g} km/h; k_pc, c_pc, k_b, k_s random "
+             f"per {study.spec.track.section_length:g} m section (s = {study.spec.random_parameters.dimension}), Eq. 11 "
+             f"correlation (R_max 0.6, R_min 0), Table 2 as reconstructed; {n} GP points with equal probabilities; "
+             f"p_target = {p:g}. The car body is car 1 (a motor car). In the tables its peak is taken while its own "
+             "wheels are on the random zone, the track's over the train's passage of the zone; the figures show the "
+             "whole run and an enlarged view around the peak of the mean over the whole run.", "",
+             img(service_plot(study, f"pdf-surface-{surface}", figures, "fig12"), "PDF surface"), "",
+             *[img(service_plot(study, f"pdf-contour-{k}", figures, prefix[r]), r) + "\n"
+               for k, r in enumerate(responses)]]
     rows = []
     for requested, entry in case["responses"].items():
         factor, unit = _scale(requested)

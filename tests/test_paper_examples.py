@@ -203,8 +203,8 @@ def test_the_report_is_generated_from_the_stored_studies(reduced_store, tmp_path
         assert id_ in text
     assert "The paper's numbers beside ours" in text and "+48 %" in text and "6.99 mm" in text
     figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
-    assert {"fig08-irregularity.png", "fig09-pdem-vs-mcs.png", "fig10-rail-displacement.png",
-            "fig11-accelerations.png", "fig12-pdf-surface-car-body.png", "fig13-car-body.png",
-            "fig14-rail.png"} <= set(figures)
+    assert {"fig08-irregularity.png", "fig09-pdem-vs-mcs-0.png", "fig09-deviation-over-time.png",
+            "fig10a-histories-0.png", "fig10c-sensitivity-0.png", "fig12-pdf-surface-1.png", "fig13-pdf-contour-0.png",
+            "fig14-pdf-contour-2.png", "fig-case-bounds-convergence.png"} <= set(figures)
     for name in figures:
         assert name in text and (tmp_path / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
