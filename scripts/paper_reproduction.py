@@ -55,9 +55,9 @@ EXAMPLES = {"verification": "paper-verification", "sensitivity": "paper-sensitiv
 SPREAD_SEEDS = (1, 2, 3, 4, 5, 6, 7, 8)
 #: PDEM sizes evaluated from the nested GP sets.
 VERIFICATION_SIZES = (25, 50, 100, 200, 400)
-CASE_SIZES = (100, 200, 400, 800)
+CASE_SIZES = (50, 100, 200, 400, 800)
 #: Points of the alternative-reading case studies (nested GP: compared with the base at this n).
-ALTERNATIVE_POINTS = 100
+ALTERNATIVE_POINTS = 50
 
 MM = 1e3
 
@@ -614,6 +614,7 @@ class Row:
     sample_basis: str = ""
     explanation: str = ""
     limit: bool = False                # the paper gives a bound ("< 1 %"), not a value
+    key: str = ""                      # names the row's explanation (EXPLANATIONS)
 
     @property
     def relative(self) -> float | None:
@@ -732,7 +733,7 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
     if stores.sensitivity is not None:
         sens = sensitivity_figures(stores.sensitivity)
         context["sensitivity"] = sens
-        body += _sensitivity_section(stores.sensitivity, sens, figures, img)
+        body += _sensitivity_section(stores.sensitivity, sens, figures, img, stores.smooth)
         rows += _sensitivity_rows(sens, stores)
 
     if stores.case is not None:
@@ -747,6 +748,7 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
 
     lines += ["## The paper's numbers beside ours", ""] + _comparison_table(rows) + body
     lines += _alternatives_section(stores, context)
+    lines += _disagreements_section(stores, context)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
     return out
@@ -825,11 +827,12 @@ def _verification_rows(ver: dict) -> list[Row]:
         for name in ("mean", "std"):
             rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0,
                             100 * c[f"{name}_deviation"], "%", None,
-                            f"MCS s.e. {100 * c[f'{name}_standard_error']:.2f} %", limit=True))
+                            f"MCS s.e. {100 * c[f'{name}_standard_error']:.2f} %", limit=True,
+                            key=f"deviation-{name}"))
         needed = points_needed(entry["sizes"])
         rows.append(Row("3.1", f"PDEM points for < 1 % ({what})", 400, float(needed or np.nan), "points", None,
                         "n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"])),
-                        explanation="The paper used 400 points and does not say how many were needed."))
+                        explanation="The paper used 400 points and does not say how many were needed.", key="points"))
     return rows
 
 
@@ -839,7 +842,7 @@ def _ranking(delta: np.ndarray, factors: list[str]) -> list[str]:
     return [factors[i] for i in np.argsort(-spread)]
 
 
-def _sensitivity_section(study: Study, sens: dict, figures: Path, img) -> list[str]:
+def _sensitivity_section(study: Study, sens: dict, figures: Path, img, smooth_study: Study | None = None) -> list[str]:
     factors, reference = sens["factors"], sens["reference"]
     n_levels = sens["peak"].shape[1]
     lines = ["## 3. Sensitivity (Section 3.2, Figs. 10–11)", "",
@@ -864,7 +867,84 @@ def _sensitivity_section(study: Study, sens: dict, figures: Path, img) -> list[s
                          *[f"{delta[f, 0]:+.3g} / {delta[f, -1]:+.3g}" for f in range(len(factors))],
                          " > ".join(_ranking(delta, factors))])
     lines += ["Δ [%] at the lowest and highest level:", ""] + _table(header, rows)
+    seed = study.spec.irregularity.seed
+    ours = sensitivity_findings(sens)
+    smooth = {row[0]: row for row in sensitivity_findings(sensitivity_figures(smooth_study))} \
+        if smooth_study is not None else {}
+    rows = [[statement, text, agree, *(smooth[statement][1:] if statement in smooth else ("–", "–"))]
+            for statement, text, agree in ours]
+    lines += [f"The paper's findings of Section 3.2 beside ours, with the irregularity sample (seed {seed}) and on "
+              "smooth track (`paper-smooth`: the six factors at S1, S7, S13 without irregularity):", ""]
+    lines += _table(["the paper", f"ours, seed {seed}", "agree", "ours, smooth track", "agree"], rows)
     return lines
+
+
+def sensitivity_findings(sens: dict) -> list[tuple[str, str, str]]:
+    """The paper's statements of Section 3.2 beside what our Δ table says: (statement, ours, agree?)."""
+    factors = sens["factors"]
+
+    def table(kind: str) -> tuple[str, np.ndarray] | tuple[None, None]:
+        requested = find_response(sens["responses"], kind)
+        if requested is None:
+            return None, None
+        windowed = sens["windowed"].get(requested)
+        return requested, (windowed["delta"] if windowed is not None else sens["delta"][:, :, sens["responses"].index(
+            requested)])
+
+    def trend(delta: np.ndarray, f: str) -> float:
+        """Δ at the highest minus Δ at the lowest level (< 0: the peak falls as the factor rises)."""
+        row = delta[factors.index(f)]
+        return float(row[-1] - row[0])
+
+    out = []
+    _, rail = table("displacement:rail.z")
+    if rail is not None:
+        ranking = _ranking(rail, factors)
+        out.append(("rail displacement: k_s matters most, then k_pc, then k_b", " > ".join(ranking),
+                    "yes" if ranking[:3] == ["k_s", "k_pc", "k_b"] else "no"))
+        falls = {f: bool(np.all(np.diff(rail[factors.index(f)]) <= 0.05)) for f in ("k_pc", "k_b", "k_s")}
+        out.append(("rail displacement: the peak falls as a stiffness rises",
+                    ", ".join(f"{f}: {'falls' if v else 'not monotone'}" for f, v in falls.items()),
+                    "yes" if all(falls.values()) else "partly"))
+    for kind, what in (("acceleration:rail.z", "rail"), ("acceleration:ballast.z", "ballast"),
+                       ("acceleration:subgrade.z", "subgrade")):
+        _, delta = table(kind)
+        if delta is None:
+            continue
+        ranking = _ranking(delta, factors)
+        stiff = [f for f in ranking if f.startswith("k_")]
+        above = [f for f in ("c_b", "c_s") if ranking.index(f) < ranking.index("k_b")]
+        if stiff != ["k_s", "k_pc", "k_b"]:
+            agree = "no"
+        elif above:
+            agree = f"stiffnesses in the paper's order, but {' and '.join(above)} above k_b"
+        else:
+            agree = "yes"
+        out.append((f"{what} acceleration: k_s, then k_pc, then k_b (damping of ballast and subgrade insensitive)",
+                    " > ".join(ranking), agree))
+    _, rail_acc = table("acceleration:rail.z")
+    if rail_acc is not None:
+        change = trend(rail_acc, "c_pc")
+        rank = _ranking(rail_acc, factors).index("c_pc") + 1
+        out.append(("rail acceleration: c_pc is a great important factor; more c_pc, smaller rail acceleration",
+                    f"Δ(S13) − Δ(S1) = {change:+.2f} %, c_pc ranks {rank} of {len(factors)}",
+                    "yes" if change < 0 and rank <= 3 else ("direction only" if change < 0 else "no")))
+    for kind, what in (("acceleration:ballast.z", "ballast"), ("acceleration:subgrade.z", "subgrade")):
+        _, delta = table(kind)
+        if delta is None:
+            continue
+        changes = {f: trend(delta, f) for f in ("k_pc", "k_b")}
+        out.append((f"{what} acceleration rises with k_pc and k_b",
+                    ", ".join(f"{f}: Δ(S13) − Δ(S1) = {v:+.2f} %" for f, v in changes.items()),
+                    "yes" if all(v > 0 for v in changes.values()) else "no"))
+    requested, body = table("acceleration:car1.body.z")
+    peaks = sens["windowed"].get(requested, {}).get("peak") if requested else None
+    # on smooth track the car body hardly moves (mm/s²): its relative changes say nothing
+    if body is not None and peaks is not None and peaks[0, sens["reference"] - 1] > 0.01:
+        largest = float(np.nanmax(np.abs(body)))
+        out.append(("car body acceleration: hardly affected by the parameters",
+                    f"largest \\|Δ\\| {largest:.2f} % (over car 1's zone passage)", "yes" if largest < 10 else "no"))
+    return out
 
 
 def three_levels(study: Study) -> dict[str, Any]:
@@ -904,7 +984,8 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         if smooth is not None:
             sample_basis += f"; smooth track {smooth['delta'][rail]['k_s'][which]:+.1f} %"
         rows.append(Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({'40' if level == 1 else '133'} "
-                        "MN/m)", paper, ours, "%", _spread(alt, ours), basis, _spread(seeds, ours), sample_basis))
+                        "MN/m)", paper, ours, "%", _spread(alt, ours), basis, _spread(seeds, ours), sample_basis,
+                        key=f"ks-S{level}"))
     for name in ("c_b", "c_s"):
         ours = main["delta"][rail][name][2]
         basis = "damping ranges reconstructed (§1.7)"
@@ -913,7 +994,7 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         if smooth is not None:
             extra.append(f"smooth track {smooth['delta'][rail][name][2]:.2g} %")
         rows.append(Row("3.2", f"max \\|Δ\\| of the peak rail displacement, {name}", PAPER_DAMPING_DELTA_LIMIT, ours, "%",
-                        None, basis + ("; " + ", ".join(extra) if extra else ""), limit=True))
+                        None, basis + ("; " + ", ".join(extra) if extra else ""), limit=True, key=f"damping-{name}"))
     return rows
 
 
@@ -1017,12 +1098,13 @@ def _case_rows(case: dict, stores: Stores) -> list[Row]:
             basis = ", ".join(f"{k}: {v:.0f} %" for k, v in change.items())
             rows.append(Row("3.3", f"{_label(requested).split(' [')[0]} at the peak, {label}", paper[name] * factor,
                             ours * factor, unit, max(change.values()) if change else None, basis,
-                            None if name == "spread" else sample, "" if name == "spread" else sample_basis))
+                            None if name == "spread" else sample, "" if name == "spread" else sample_basis,
+                            key=f"case-{kinds[requested]}-{name}"))
     body = values.get(find_response(values, "displacement:car1.body.z"))
     rail = values.get(find_response(values, "displacement:rail.z"))
     if body and rail:
         rows.append(Row("3.3", "spread of the car body displacement / spread of the rail displacement",
-                        0.73 / 0.72, body["spread"] / rail["spread"], ""))
+                        0.73 / 0.72, body["spread"] / rail["spread"], "", key="spread-ratio"))
     return rows
 
 
@@ -1077,6 +1159,122 @@ def _alternatives_section(stores: Stores, context: dict) -> list[str]:
     return lines
 
 
+def track_bounce_mode(spec: StudySpec, subgrade_stiffness: float | None = None) -> dict[str, float]:
+    """The track's bounce on the subgrade spring: rail share, sleeper and ballast block (per sleeper) on k_s.
+
+    Returns the frequency (Hz) and damping ratio of that single-degree estimate, and the frequency at
+    which a bogie's two axles pass a point (V / wheelbase, Hz).
+    """
+    track = spec.track
+    k = track.subgrade_stiffness if subgrade_stiffness is None else subgrade_stiffness
+    mass = track.sleeper_mass + track.ballast_mass + 2 * track.rail_mass_per_length * track.sleeper_spacing
+    wheelbase = 2 * spec.train.car_list()[0].values()["wheelbase_half"]
+    return {"frequency": math.sqrt(k / mass) / (2 * math.pi), "damping_ratio": track.subgrade_damping /
+            (2 * math.sqrt(k * mass)), "mass": mass, "bogie_passing": spec.speed / wheelbase}
+
+
+def spectrum_near_peak(study: Study, requested: str, half_width: float = 0.2, split: float = 60.0) -> dict[str, float]:
+    """Where the energy of a response lies around its peak, in the sensitivity study's reference case.
+
+    Hann-windowed FFT of ±half_width seconds around the largest |value| of the S_ref case of the
+    first factor; returns the frequency of the largest amplitude (Hz) and the fraction of the
+    energy below ``split`` Hz.
+    """
+    factors = [str(f) for f in study.array("points", "factor")]
+    levels = study.array("points", "level")
+    reference = (study.spec.sensitivity_settings().n_levels + 1) // 2
+    q = next(i for i in range(len(factors)) if factors[i] == factors[0] and levels[i] == reference)
+    time = study.time()
+    series = study.history(requested, q)
+    k = int(np.argmax(np.abs(series)))
+    dt = float(time[1] - time[0])
+    keep = slice(max(0, k - int(half_width / dt)), k + int(half_width / dt))
+    segment = series[keep] * np.hanning(series[keep].size)
+    energy = np.abs(np.fft.rfft(segment)) ** 2
+    frequency = np.fft.rfftfreq(segment.size, dt)
+    return {"peak_frequency": float(frequency[np.argmax(energy[1:]) + 1]),
+            "below": float(energy[frequency < split].sum() / energy.sum()), "split": split}
+
+
+def _disagreements_section(stores: Stores, context: dict) -> list[str]:
+    """Where our model disagrees with a finding of the paper, and why (numbers from the stores)."""
+    lines = ["## 7. Where our model disagrees with the paper, and why", ""]
+    rail = "displacement:rail.z"
+    if stores.sensitivity is None:
+        return lines + ["(the sensitivity study is not in the store)", ""]
+    spec = stores.sensitivity.spec
+    main = three_levels(stores.sensitivity)
+    r = find_response(main["reference"], rail)
+    smooth = three_levels(stores.smooth) if stores.smooth is not None else None
+    seeds = {seed: three_levels(s) for seed, s in stores.seeds.items()}
+    seed = spec.irregularity.seed
+    ks1, ks13 = main["delta"][r]["k_s"][:2]
+    items = []
+    if smooth is not None:
+        sm1, sm13 = smooth["delta"][r]["k_s"][:2]
+        peak_smooth, peak = smooth["reference"][r] * MM, main["reference"][r] * MM
+        items.append(
+            f"**Δ of k_s on the rail displacement (paper +48 % / −12 %; ours {ks1:+.1f} % / {ks13:+.1f} %).** On smooth "
+            f"track our model gives {sm1:+.1f} % / {sm13:+.1f} %: the quasi-static part, close to the paper and to the "
+            "hand estimate of parameters.md §1.6 (+45 % / −14 % for the per-sleeper reading; our ballast shear "
+            "springs, which spread the load to neighbouring blocks, make the soft end less soft). With the "
+            f"irregularity the peak at one pad is partly dynamic ({peak:.3f} mm against {peak_smooth:.3f} mm on smooth "
+            "track at S7), and the dynamic part depends on the sample under that pad: over the other seeds Δ at S1 "
+            f"ranges {min(v['delta'][r]['k_s'][0] for v in seeds.values()):+.1f} to "
+            f"{max(v['delta'][r]['k_s'][0] for v in seeds.values()):+.1f} %, at S13 "
+            f"{min(v['delta'][r]['k_s'][1] for v in seeds.values()):+.1f} to "
+            f"{max(v['delta'][r]['k_s'][1] for v in seeds.values()):+.1f} %. The paper's values lie inside these "
+            "ranges: a sensitivity read from one pad and one sample carries this much scatter, which the paper does "
+            "not state.")
+        cs, cs_smooth = main["delta"][r]["c_s"][2], smooth["delta"][r]["c_s"][2]
+        mode = track_bounce_mode(spec)
+        low = track_bounce_mode(spec, spec.sensitivity_parameters().type_spec("k_s").range_min)
+        high = track_bounce_mode(spec, spec.sensitivity_parameters().type_spec("k_s").range_max)
+        rp = spec.sensitivity_parameters().type_spec("c_s")
+        zeta = [rp.range_min / (2 * math.sqrt(spec.track.subgrade_stiffness * mode["mass"])),
+                rp.range_max / (2 * math.sqrt(spec.track.subgrade_stiffness * mode["mass"]))]
+        smooth_findings = sensitivity_findings(sensitivity_figures(stores.smooth))
+        main_findings = sensitivity_findings(sensitivity_figures(stores.sensitivity))
+        smooth_agree = sum(row[2] == "yes" for row in smooth_findings)
+        main_agree = sum(row[2] == "yes" for row in main_findings)
+        spectra = {kind: spectrum_near_peak(stores.sensitivity, find_response(spec.responses, kind))
+                   for kind in ("acceleration:ballast.z", "acceleration:subgrade.z", "acceleration:rail.z")}
+        peaks = ", ".join(f"{kind.split(':')[1].split('.')[0]} {v['peak_frequency']:.0f} Hz" for kind, v in spectra.items())
+        items.append(
+            f"**c_s (paper: < 0.05 % on the rail displacement; ours {cs:.2f} %, {cs_smooth:.2f} % on smooth track), and "
+            "the ballast and subgrade accelerations.** Sleeper, ballast block and rail share "
+            f"({mode['mass']:.0f} kg per sleeper) bounce on k_s at about {mode['frequency']:.0f} Hz "
+            f"({low['frequency']:.0f} Hz at S1, {high['frequency']:.0f} Hz at S13), with a damping ratio of only "
+            f"{mode['damping_ratio']:.3f} from c_s ({zeta[0]:.3f}–{zeta[1]:.3f} over the c_s range). A bogie's two "
+            f"axles pass a point at {mode['bogie_passing']:.1f} Hz and the irregularity band reaches "
+            f"{spec.irregularity.wavenumber_max * spec.speed / (2 * math.pi):.0f} Hz, so the wheel passage excites "
+            "that bounce near resonance: around their peaks (S7, seed "
+            f"{seed}) the accelerations at the pad have their largest spectral amplitude at {peaks}. Its damper c_s then matters (second after k_s for the ballast and subgrade accelerations), "
+            "and the dynamic wheel loads of the sample at this pad decide whether a stiffer pad or ballast raises or "
+            "lowers those accelerations. On smooth track, where only the quasi-static basin passes, "
+            f"{smooth_agree} of the {len(smooth_findings)} findings of Section 3.2 in the table of §3 hold in our "
+            "model (k_s > k_pc > k_b for every track response, c_b and c_s negligible, ballast and subgrade "
+            "accelerations rising with k_pc and k_b, c_pc third for the rail acceleration), against "
+            f"{main_agree} of {len(main_findings)} with the sample. So the disagreement is one of dynamics at "
+            "this pad and sample rather than of the model's statics; the c_s range itself is a reconstruction "
+            "(parameters.md §1.7).")
+        cpc = main["delta"][find_response(main["delta"], "acceleration:rail.z")]["c_pc"][2]
+        items.append(
+            f"**c_pc and the rail acceleration (paper: a great important factor; ours {cpc:.2f} %).** The "
+            f"low-interference band stops at wavelengths of {2 * math.pi / spec.irregularity.wavenumber_max:.0f} m "
+            f"({spec.irregularity.wavenumber_max * spec.speed / (2 * math.pi):.0f} Hz at {spec.speed_kmh:g} km/h), and "
+            f"{100 * spectra['acceleration:rail.z']['below']:.0f} % of the energy of our rail acceleration around its "
+            f"peak lies below {spectra['acceleration:rail.z']['split']:.0f} Hz: the passage of the deflection basin "
+            "and the track bounce above, far below the rail-on-pad resonance that c_pc damps. On smooth track c_pc "
+            "ranks third for the rail acceleration, as in the paper; with the sample, the bounce near resonance "
+            "dominates. The paper does not say what frequency content its rail acceleration has.")
+    for text in context.get("case_items", []):
+        items.append(text)
+    for i, text in enumerate(items, start=1):
+        lines += [f"{i}. {text}", ""]
+    return lines
+
+
 def _comparison_table(rows: list[Row]) -> list[str]:
     table = []
     for row in rows:
@@ -1107,10 +1305,10 @@ def _comparison_table(rows: list[Row]) -> list[str]:
 def _explain(row: Row) -> str:
     if row.verdict() in ("within", "meets it", "–"):
         return ""
-    return EXPLANATIONS.get(row.quantity, "see §7")
+    return EXPLANATIONS.get(row.key, "see §7")
 
 
-#: Why a number differs from the paper's by more than the reconstruction explains (quantity → text).
+#: Why a number differs from the paper's by more than the reconstruction explains (Row.key → text).
 EXPLANATIONS: dict[str, str] = {}
 
 
