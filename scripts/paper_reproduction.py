@@ -598,9 +598,9 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 class Row:
     """One number the paper reports, ours beside it.
 
-    ``uncertainty``: the largest relative change (%) of our number under the alternative readings of
-    the missing tables; ``sample``: the largest relative change over other irregularity samples of
-    the same spectrum (the paper's sample is unknown too).
+    ``readings``: our number under each alternative reading of the missing tables; ``samples``: our
+    number over other irregularity samples of the same spectrum (the paper's sample is unknown too).
+    Their largest distance from ours is the uncertainty the verdict compares the difference with.
     """
 
     section: str
@@ -608,10 +608,9 @@ class Row:
     paper: float
     ours: float
     unit: str
-    uncertainty: float | None = None
-    basis: str = ""
-    sample: float | None = None
-    sample_basis: str = ""
+    readings: dict[str, float] = field(default_factory=dict)
+    samples: dict[str, float] = field(default_factory=dict)
+    note: str = ""                     # what else the reader needs to weigh the number
     explanation: str = ""
     limit: bool = False                # the paper gives a bound ("< 1 %"), not a value
     key: str = ""                      # names the row's explanation (EXPLANATIONS)
@@ -620,24 +619,35 @@ class Row:
     def relative(self) -> float | None:
         return None if self.limit or self.paper == 0 or not np.isfinite(self.ours) else _rel(self.ours, self.paper)
 
+    def _distance(self, values: dict[str, float]) -> float | None:
+        finite = [v for v in values.values() if np.isfinite(v)]
+        return max(abs(v - self.ours) for v in finite) if finite else None
+
+    @property
+    def uncertainty(self) -> float | None:
+        """Largest change of ours under the alternative readings, % of ours."""
+        d = self._distance(self.readings)
+        return None if d is None or not self.ours else 100 * d / abs(self.ours)
+
+    @property
+    def sample(self) -> float | None:
+        """Largest change of ours over the other irregularity samples, % of ours."""
+        d = self._distance(self.samples)
+        return None if d is None or not self.ours else 100 * d / abs(self.ours)
+
     def verdict(self) -> str:
         if self.limit:
             return "meets it" if abs(self.ours) < abs(self.paper) else "exceeds it"
-        if self.relative is None or (self.uncertainty is None and self.sample is None):
+        if self.relative is None or not (self.readings or self.samples):
             return "–"
-        if self.uncertainty is not None and abs(self.relative) <= self.uncertainty:
+        gap = abs(self.paper - self.ours)
+        reading = self._distance(self.readings)
+        if reading is not None and gap <= reading:
             return "within the reconstruction"
-        if self.sample is not None and abs(self.relative) <= max(self.sample, self.uncertainty or 0.0):
+        either = self._distance({**self.readings, **self.samples})
+        if self.samples and gap <= either:
             return "within the sample spread"
         return "outside"
-
-
-def _spread(values: dict[Any, float], reference: float) -> float | None:
-    """Largest |value − reference| / |reference| (%) over the values, None if there are none."""
-    others = [v for v in values.values() if np.isfinite(v)]
-    if not others or not reference:
-        return None
-    return 100.0 * max(abs(v - reference) for v in others) / abs(reference)
 
 
 # =====================================================================================================
@@ -826,12 +836,11 @@ def _verification_rows(ver: dict) -> list[Row]:
         what = _label(requested).split(" [")[0]
         for name in ("mean", "std"):
             rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0,
-                            100 * c[f"{name}_deviation"], "%", None,
-                            f"MCS s.e. {100 * c[f'{name}_standard_error']:.2f} %", limit=True,
-                            key=f"deviation-{name}"))
+                            100 * c[f"{name}_deviation"], "%", note=f"MCS s.e. {100 * c[f'{name}_standard_error']:.2f} %",
+                            limit=True, key=f"deviation-{name}"))
         needed = points_needed(entry["sizes"])
-        rows.append(Row("3.1", f"PDEM points for < 1 % ({what})", 400, float(needed or np.nan), "points", None,
-                        "n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"])),
+        rows.append(Row("3.1", f"PDEM points for < 1 % ({what})", 400, float(needed or np.nan), "points",
+                        note="n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"])),
                         explanation="The paper used 400 points and does not say how many were needed.", key="points"))
     return rows
 
@@ -977,15 +986,10 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         which = 0 if level == 1 else 1
         ours = main["delta"][rail]["k_s"][which]
         alt = {k: v["delta"][rail]["k_s"][which] for k, v in alternatives.items()}
-        seeds = {k: v["delta"][rail]["k_s"][which] for k, v in samples.items()}
-        basis = ", ".join(f"{k}: {v:+.1f} %" for k, v in alt.items())
-        sample_basis = f"{min(seeds.values()):+.1f} to {max(seeds.values()):+.1f} % over {len(seeds)} seeds" \
-            if seeds else ""
-        if smooth is not None:
-            sample_basis += f"; smooth track {smooth['delta'][rail]['k_s'][which]:+.1f} %"
+        seeds = {f"seed {k}": v["delta"][rail]["k_s"][which] for k, v in samples.items()}
+        note = f"smooth track {smooth['delta'][rail]['k_s'][which]:+.1f} %" if smooth is not None else ""
         rows.append(Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({'40' if level == 1 else '133'} "
-                        "MN/m)", paper, ours, "%", _spread(alt, ours), basis, _spread(seeds, ours), sample_basis,
-                        key=f"ks-S{level}"))
+                        "MN/m)", paper, ours, "%", readings=alt, samples=seeds, note=note, key=f"ks-S{level}"))
     for name in ("c_b", "c_s"):
         ours = main["delta"][rail][name][2]
         basis = "damping ranges reconstructed (§1.7)"
@@ -994,7 +998,7 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         if smooth is not None:
             extra.append(f"smooth track {smooth['delta'][rail][name][2]:.2g} %")
         rows.append(Row("3.2", f"max \\|Δ\\| of the peak rail displacement, {name}", PAPER_DAMPING_DELTA_LIMIT, ours, "%",
-                        None, basis + ("; " + ", ".join(extra) if extra else ""), limit=True, key=f"damping-{name}"))
+                        note=basis + ("; " + ", ".join(extra) if extra else ""), limit=True, key=f"damping-{name}"))
     return rows
 
 
@@ -1080,26 +1084,21 @@ def _case_rows(case: dict, stores: Stores) -> list[Row]:
         paper = _paper_at_peak(kinds[requested])
         base = entry["sizes"].get(ALTERNATIVE_POINTS, {}).get("at_peak")
         values[requested] = entry["stored"]
-        # the deterministic peak at the means over other irregularity samples moves the values alike
+        # the deterministic peak at the means over another irregularity sample scales the values alike
         peaks = {seed: v[requested] for seed, v in samples.items() if requested in v}
         reference = peaks.pop(main_seed, None)
-        sample = _spread(peaks, reference) if reference else None
-        sample_basis = (f"peak at the means {min(peaks.values()) * factor:.3g}–{max(peaks.values()) * factor:.3g} "
-                        f"{unit} over {len(peaks)} seeds") if peaks else ""
         for name, label in _CASE_QUANTITIES:
             if name == "spread" and not requested.startswith("displacement"):
                 continue
             ours = entry["stored"][name]
-            change = {}
-            if base is not None:
-                for key, alt in alternatives.items():
-                    other = alt["responses"][requested]["stored"][name]
-                    change[key] = 100 * abs(other - base[name]) / abs(base[name])
-            basis = ", ".join(f"{k}: {v:.0f} %" for k, v in change.items())
+            # our number under a reading: ours scaled by that reading's change at the alternatives' n
+            readings = {key: ours * alt["responses"][requested]["stored"][name] / base[name]
+                        for key, alt in alternatives.items()} if base is not None and base[name] else {}
+            scaled = {f"seed {seed}": ours * peak / reference for seed, peak in peaks.items()} \
+                if reference and name != "spread" else {}
             rows.append(Row("3.3", f"{_label(requested).split(' [')[0]} at the peak, {label}", paper[name] * factor,
-                            ours * factor, unit, max(change.values()) if change else None, basis,
-                            None if name == "spread" else sample, "" if name == "spread" else sample_basis,
-                            key=f"case-{kinds[requested]}-{name}"))
+                            ours * factor, unit, readings={k: v * factor for k, v in readings.items()},
+                            samples={k: v * factor for k, v in scaled.items()}, key=f"case-{kinds[requested]}-{name}"))
     body = values.get(find_response(values, "displacement:car1.body.z"))
     rail = values.get(find_response(values, "displacement:rail.z"))
     if body and rail:
@@ -1276,30 +1275,36 @@ def _disagreements_section(stores: Stores, context: dict) -> list[str]:
 
 
 def _comparison_table(rows: list[Row]) -> list[str]:
+    def value(v: float, unit: str, signed: bool) -> str:
+        if not np.isfinite(v):
+            return "–"
+        return f"{v:+.3g} %" if unit == "%" and signed else f"{v:.3g} {unit}".strip()
+
     table = []
     for row in rows:
-        if row.limit:
-            paper = f"< {row.paper:g} {row.unit}"
-        elif row.unit == "%":
-            paper = f"{row.paper:+g} %"
+        signed = row.unit == "%" and not row.limit
+        paper = f"< {row.paper:g} {row.unit}" if row.limit else value(row.paper, row.unit, signed)
+        reading = "–" if row.uncertainty is None else f"{row.uncertainty:.0f} % (" + ", ".join(
+            f"{k}: {value(v, row.unit, signed)}" for k, v in row.readings.items()) + ")"
+        if row.samples:
+            values = list(row.samples.values())
+            sample = f"{row.sample:.0f} % ({value(min(values), row.unit, signed)} to " \
+                     f"{value(max(values), row.unit, signed)} over {len(values)} seeds)"
         else:
-            paper = f"{row.paper:.3g} {row.unit}".strip()
-        if not np.isfinite(row.ours):
-            ours = "–"
+            sample = "–"
+        if row.note:
+            sample = row.note if sample == "–" else f"{sample}; {row.note}"
+        if row.relative is None:
+            difference = "–"
         elif row.unit == "%":
-            ours = f"{row.ours:+.3g} %" if not row.limit else f"{row.ours:.3g} %"
+            difference = f"{row.ours - row.paper:+.1f} points"
         else:
-            ours = f"{row.ours:.3g} {row.unit}".strip()
-        unc = "–" if row.uncertainty is None else f"{row.uncertainty:.0f} %"
-        if row.basis:
-            unc += f" ({row.basis})" if row.uncertainty is not None else f" {row.basis}"
-        sample = "–" if row.sample is None else f"{row.sample:.0f} %"
-        if row.sample_basis:
-            sample += f" ({row.sample_basis})" if row.sample is not None else f" {row.sample_basis}"
-        table.append([row.section, row.quantity, paper, ours, _pct(row.relative, 0) if row.relative is not None
-                      else "–", unc, sample, row.verdict(), row.explanation or _explain(row)])
-    return _table(["§", "quantity", "paper", "ours", "ours vs paper", "reconstruction: change of ours",
-                   "irregularity sample: change of ours", "verdict", "explanation"], table)
+            difference = _pct(row.relative, 0)
+        table.append([row.section, row.quantity, paper, value(row.ours, row.unit, signed), difference, reading, sample,
+                      row.verdict(),
+                      row.explanation or _explain(row)])
+    return _table(["§", "quantity", "paper", "ours", "ours vs paper", "reconstruction: ours under other readings",
+                   "irregularity sample: ours over other seeds; notes", "verdict", "explanation"], table)
 
 
 def _explain(row: Row) -> str:
