@@ -36,6 +36,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
+from matplotlib.colors import to_rgba  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from tbtss_core.model.irregularity import band_variance, generate_irregularity  # noqa: E402
@@ -170,11 +171,11 @@ def run_missing(store_dir: Path, names: list[str] | None = None) -> None:
 # =====================================================================================================
 # reading the store
 # =====================================================================================================
-def find_study(store_dir: Path, name: str) -> str | None:
-    """Id of the newest completed study of that name, or None."""
+def find_study(store_dir: Path, name: str, completed: bool = True) -> str | None:
+    """Id of the newest completed study of that name (of any status with ``completed=False``), or None."""
     for study_id in store.list_studies(store_dir):
         attrs = store.read_attrs(store.study_path(store_dir, study_id))
-        if attrs.get("name") == name and attrs.get("status") == "completed":
+        if attrs.get("name") == name and (attrs.get("status") == "completed" or not completed):
             return study_id
     return None
 
@@ -194,6 +195,26 @@ class Study:
         path = store.existing_study_path(store_dir, study_id)
         attrs = store.read_attrs(path)
         return cls(study_id, path, validate_spec(json.loads(attrs["spec"])), attrs)
+
+    @property
+    def complete(self) -> bool:
+        """Whether the run finished (every point and every analysis stage)."""
+        return self.attrs.get("status") == "completed"
+
+    def progress(self) -> dict[str, tuple[int, int]]:
+        """Completed and total simulations of each point group (``points``, ``mcs_points``)."""
+        out = {}
+        for group in ("points", "mcs_points"):
+            status = store.point_status(self.path, group)
+            if status.size:
+                out[group] = (int((status == store.STATUS_OK).sum()), int(status.size))
+        return out
+
+    def progress_text(self) -> str:
+        """'status running: 312 of 800 points, …' for a study that is not complete."""
+        names = {"points": "points", "mcs_points": "MCS samples"}
+        parts = [f"{done} of {total} {names[group]}" for group, (done, total) in self.progress().items()]
+        return f"status {self.attrs.get('status', '?')}: " + ", ".join(parts) + " done"
 
     @property
     def layout(self):
@@ -236,7 +257,8 @@ class Study:
         seconds = []
         for group in ("points", "mcs_points"):
             if store.has_array(self.path, group, "wall_seconds"):
-                seconds.append(self.array(group, "wall_seconds"))
+                done = store.point_status(self.path, group) == store.STATUS_OK
+                seconds.append(self.array(group, "wall_seconds")[done])
         if seconds:
             values = np.concatenate(seconds)
             # the first point of each worker compiles the kernels: the median is the honest figure
@@ -249,8 +271,8 @@ def _parse_time(text: str) -> _dt.datetime:
     return _dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
 
 
-def pdem_of_first_points(study: Study, requested: str, n: int) -> SimpleNamespace:
-    """PDEM of a response over the first n stored points, with equal probabilities 1/n.
+def pdem_of_first_points(study: Study, requested: str, n: int, probabilities: np.ndarray | None = None) -> SimpleNamespace:
+    """PDEM of a response over the first n stored points, with equal probabilities 1/n (or those given).
 
     For a GP design these points *are* the n-point GP set (Eq. 16 is nested in n). The GDEE is
     solved with the study's own PDEM settings, as the pipeline's ``pdem`` stage does; the
@@ -265,7 +287,8 @@ def pdem_of_first_points(study: Study, requested: str, n: int) -> SimpleNamespac
     rate = RATE_OF[variable]
     zdot = None if rate is None else study.array("full_rate", rate, (slice(0, n), slice(None), column))
     settings = study.spec.pdem
-    result = solve_gdee(z, zdot, np.full(n, 1.0 / n), layout.dt, n_cells=settings.n_cells,
+    weights = np.full(n, 1.0 / n) if probabilities is None else np.asarray(probabilities, dtype=float)
+    result = solve_gdee(z, zdot, weights, layout.dt, n_cells=settings.n_cells,
                         cells_per_std=settings.cells_per_std, margin=settings.margin, limiter=settings.limiter,
                         stepping=settings.stepping, p_target=settings.p_target, pdf_bins=None)
     dec = layout.decimation
@@ -297,33 +320,171 @@ def find_response(responses, kind: str) -> str | None:
 # =====================================================================================================
 # the analyses the report shows
 # =====================================================================================================
+def mcs_of_completed_samples(study: Study, requested: str) -> SimpleNamespace:
+    """Monte Carlo statistics over the completed samples of a study whose run has not finished.
+
+    The same function and settings as the pipeline's ``mcs`` stage (which runs only once every sample
+    is done); the samples are independent draws, so the completed ones are a smaller Monte Carlo run.
+    """
+    from tbtss_core.probability import mcs_statistics
+
+    ok = store.point_status(study.path, "mcs_points") == store.STATUS_OK
+    samples = study.history(requested, slice(None), group="mcs_points")[ok]
+    spec = study.spec
+    result = mcs_statistics(samples, time=study.layout.display_time, p_target=spec.pdem.p_target,
+                            pdf_times=spec.pdf_times(), bins=spec.mcs.bins, pdf_method=spec.mcs.pdf_method)
+    return SimpleNamespace(time=result.time, n_samples=result.n_samples,
+                           **{name: getattr(result, name) for name in ("mean", "std", "lower", "upper",
+                                                                     "mean_standard_error", "std_standard_error")})
+
+
+def quadrature_reference(study: Study, requested: str, n_nodes: int = 80, every: int = 1,
+                         tail_points: int = 10) -> SimpleNamespace:
+    """Mean and std of a one-parameter study by Gauss–Hermite quadrature, free of Monte Carlo's noise.
+
+    Every completed simulation (the design's points and the Monte Carlo samples) is a history at one
+    value of the single random parameter; mapped to the standard normal z of that value and sorted,
+    they sample the response as a function of z densely (spacing ~ 1e-3 near z = 0 for a few thousand).
+    At each time the response is interpolated linearly in z at the ``n_nodes`` probabilists'
+    Gauss–Hermite nodes, and extended beyond the outermost simulations by a least-squares line through
+    the ``tail_points`` outermost ones; ``every`` > 1 uses every so-many simulation only (to measure
+    the interpolation error by halving the data).
+
+    Returns ``time``, ``mean``, ``std`` (display rate), ``n`` (simulations used) and ``z_range``.
+    """
+    from scipy import special, stats
+
+    rp = study.spec.random_parameters
+    if rp is None or rp.dimension != 1:
+        raise ValueError("quadrature_reference: the study must have exactly one random variable")
+    marginal = rp.type_spec(rp.random[0]).marginal()
+    thetas, histories = [], []
+    for group in ("points", "mcs_points"):
+        ok = store.point_status(study.path, group) == store.STATUS_OK
+        if ok.any():
+            thetas.append(study.array(group, "theta")[ok, 0])
+            histories.append(study.history(requested, slice(None), group=group)[ok].astype(float))
+    z = stats.norm.ppf(marginal.cdf(np.concatenate(thetas)))
+    values = np.concatenate(histories)
+    order = np.argsort(z, kind="stable")[::every]
+    z, values = z[order], values[order]
+    keep = np.concatenate([[True], np.diff(z) > 0])
+    z, values = z[keep], values[keep]
+    nodes, weights = special.roots_hermitenorm(n_nodes)
+    weights = weights / weights.sum()
+    f = np.empty((n_nodes, values.shape[1]))
+    inside = (nodes >= z[0]) & (nodes <= z[-1])
+    j = np.clip(np.searchsorted(z, nodes[inside]) - 1, 0, z.size - 2)
+    w = ((nodes[inside] - z[j]) / (z[j + 1] - z[j]))[:, None]
+    f[inside] = (1 - w) * values[j] + w * values[j + 1]
+    for side, ends in ((nodes < z[0], slice(0, tail_points)), (nodes > z[-1], slice(-tail_points, None))):
+        if side.any():
+            slope, intercept = np.polyfit(z[ends], values[ends], 1)
+            f[side] = intercept[None, :] + nodes[side][:, None] * slope[None, :]
+    mean = weights @ f
+    std = np.sqrt(np.maximum(weights @ (f - mean) ** 2, 0.0))
+    return SimpleNamespace(time=study.layout.display_time, mean=mean, std=std, n=int(z.size),
+                           z_range=(float(z[0]), float(z[-1])))
+
+
+def voronoi_probabilities_1d(study: Study, n: int) -> np.ndarray:
+    """Exact Voronoi-cell probabilities of the first n points of a one-parameter study: the standard-normal
+    mass between the midpoints of neighbouring points in z."""
+    from scipy import stats
+
+    rp = study.spec.random_parameters
+    z = stats.norm.ppf(rp.type_spec(rp.random[0]).marginal().cdf(study.array("points", "theta")[:n, 0]))
+    order = np.argsort(z)
+    edges = np.concatenate([[-np.inf], 0.5 * (z[order][1:] + z[order][:-1]), [np.inf]])
+    cells = np.diff(stats.norm.cdf(edges))
+    out = np.empty(n)
+    out[order] = cells
+    return out
+
+
+def design_std_error(study: Study, sizes: tuple[int, ...]) -> dict[int, float]:
+    """Relative error of the std of the standard-normal variable over the study's own design at each n
+    (design only, no simulation): for a response nearly linear in the parameter, the std error of
+    equal-weight statistics of those points."""
+    from tbtss_core.probability import sample_points
+
+    rp, design = study.spec.random_parameters, study.spec.design
+    out = {}
+    for n in sizes:
+        theta = sample_points(rp, n, design.seed, design.method).theta[:, 0]
+        ts = rp.type_spec(rp.random[0])
+        z = (theta - ts.mean) / ts.std
+        out[n] = float(math.sqrt(np.mean((z - z.mean()) ** 2)) - 1.0)
+    return out
+
+
+def _relative_max_deviation(a: SimpleNamespace, b: SimpleNamespace, window: tuple[float, float]) -> dict[str, float]:
+    """max_W |a − b| / max_W |b| of the mean and the std (the comparison's normalisation, b the reference)."""
+    inside = (b.time >= window[0]) & (b.time <= window[1])
+    return {f"{name}_deviation": float(np.abs(getattr(a, name) - getattr(b, name))[inside].max()
+                                       / np.abs(getattr(b, name)[inside]).max()) for name in ("mean", "std")}
+
+
 def verification_figures(study: Study) -> dict[str, Any]:
-    """PDEM against MCS: stored comparison, the deviation over time, and PDEM at fewer points."""
+    """PDEM against MCS: the comparison at the design's n, the deviation over time, and PDEM at fewer points.
+
+    A study whose run has not finished is compared over the MCS samples completed so far
+    (``partial``: True); its PDEM points must all be done.
+    """
     window = study.spec.analysis_window()
-    out: dict[str, Any] = {"window": window, "responses": {}, "n_mcs": int(study.spec.mcs.n_samples)}
+    out: dict[str, Any] = {"window": window, "responses": {}, "n_mcs": int(study.spec.mcs.n_samples),
+                           "partial": not study.complete,
+                           "design_std_error": design_std_error(study, (*VERIFICATION_SIZES, 800, 1600, 3200))}
     for requested in study.spec.responses:
         k = study.index(requested)
-        mcs = SimpleNamespace(time=study.time("mcs"), n_samples=int(study.array("mcs", "samples_used", k)),
-                              **study.statistics("mcs", requested))
-        stored = SimpleNamespace(time=study.time("pdem"), **study.statistics("pdem", requested))
-        entry = {"stored": compare_pdem_mcs(stored, mcs, window=window), "mcs": mcs, "pdem": stored, "sizes": {}}
+        if study.complete:
+            mcs = SimpleNamespace(time=study.time("mcs"), n_samples=int(study.array("mcs", "samples_used", k)),
+                                  **study.statistics("mcs", requested))
+        else:
+            mcs = mcs_of_completed_samples(study, requested)
+        entry = {"mcs": mcs, "sizes": {}}
         for n in sorted({*(m for m in VERIFICATION_SIZES if m < study.spec.design.n), study.spec.design.n}):
             pdem = pdem_of_first_points(study, requested, n)
             entry["sizes"][n] = {"comparison": compare_pdem_mcs(pdem, mcs, window=window), "pdem": pdem}
-        full = entry["sizes"].get(study.spec.design.n)
-        if full is not None:
+        full = entry["sizes"][study.spec.design.n]
+        entry["stored"], entry["pdem"] = full["comparison"], full["pdem"]
+        if study.complete:
             # the re-solved GDEE at full size must be the stored one (same function, same settings)
-            scale = np.abs(stored.mean).max()
-            assert np.abs(full["pdem"].mean - stored.mean).max() <= 1e-9 * scale, "re-solved PDEM differs"
+            stored = study.statistics("pdem", requested)["mean"]
+            scale = np.abs(stored).max()
+            assert np.abs(full["pdem"].mean - stored).max() <= 1e-9 * scale, "re-solved PDEM differs"
+        # convergence in n without Monte Carlo's noise: each n against the largest, normalised as the
+        # comparison with MCS is (largest |value| of the reference over the window)
+        exact = quadrature_reference(study, requested)
+        # the reference's own error: half the simulations, and half the nodes
+        exact_error = {name: max(_relative_max_deviation(other, exact, window)[f"{name}_deviation"]
+                                 for other in (quadrature_reference(study, requested, every=2),
+                                               quadrature_reference(study, requested, n_nodes=40)))
+                       for name in ("mean", "std")}
+        entry.update(exact=exact, exact_error=exact_error,
+                     mcs_against_exact=_relative_max_deviation(mcs, exact, window))
+        for row in entry["sizes"].values():
+            row["against_exact"] = _relative_max_deviation(row["pdem"], exact, window)
+        n = study.spec.design.n
+        voronoi = pdem_of_first_points(study, requested, n, voronoi_probabilities_1d(study, n))
+        points = study.history(requested, slice(0, n)).astype(float)
+        direct = SimpleNamespace(time=full["pdem"].time, mean=points.mean(axis=0), std=points.std(axis=0))
+        entry["gdee_against_points"] = _relative_max_deviation(full["pdem"], direct, window)
+        entry["voronoi"] = {"pdem": voronoi, "comparison": compare_pdem_mcs(voronoi, mcs, window=window),
+                            "against_exact": _relative_max_deviation(voronoi, exact, window)}
         out["responses"][requested] = entry
     return out
 
 
-def points_needed(sizes: dict[int, dict], limit: float = 0.01) -> int | None:
-    """Smallest n from which on every larger n has both deviations below the limit."""
+def points_needed(sizes: dict[int, dict], limit: float = 0.01, against: str = "comparison") -> int | None:
+    """Smallest n from which on every larger n has both deviations below the limit.
+
+    ``against``: ``"comparison"`` (deviation from MCS) or ``"against_exact"`` (from the quadrature
+    reference, which has no Monte Carlo noise).
+    """
     good = None
     for n in sorted(sizes, reverse=True):
-        c = sizes[n]["comparison"]
+        c = sizes[n][against]
         if max(c["mean_deviation"], c["std_deviation"]) < limit:
             good = n
         else:
@@ -480,34 +641,100 @@ def figure_irregularity(sample: dict, folder: Path) -> str:
     return _save(fig, folder, "fig08-irregularity.png")
 
 
-def figure_deviation(ver: dict, folder: Path) -> str:
+def figure_pdem_mcs(ver: dict, folder: Path) -> str:
+    """Fig. 9's layout: mean and std of each response, PDEM at the design's n against MCS."""
+    responses = list(ver["responses"])
+    fig = _figure(12, 3.4 * len(responses))
+    axes = fig.subplots(len(responses), 2, squeeze=False)
+    t0, t1 = ver["window"]
+    letters = iter("abcdefgh")
+    for row, requested in zip(axes, responses, strict=True):
+        entry = ver["responses"][requested]
+        mcs, pdem = entry["mcs"], entry["pdem"]
+        factor, _ = _scale(requested)
+        for ax, name in zip(row, ("mean", "std"), strict=True):
+            ax.axvspan(t0, t1, color="0.93", zorder=0)
+            ax.plot(pdem.time, getattr(pdem, name) * factor, color="C0", lw=1.0, label=f"PDEM ({pdem.n} points)")
+            ax.plot(mcs.time, getattr(mcs, name) * factor, color="C3", lw=0.8, ls="--",
+                    label=f"MCS ({mcs.n_samples} samples)")
+            c = entry["stored"]
+            ax.set(xlabel="time [s]", ylabel=f"{name} of the {_label(requested)}",
+                   title=f"({next(letters)}) {name}: max deviation {100 * c[f'{name}_deviation']:.2f} % "
+                         f"(MCS s.e. {100 * c[f'{name}_standard_error']:.2f} %)")
+            ax.legend(fontsize=7, loc="lower right")
+            ax.grid(alpha=0.3)
+    fig.suptitle("Fig. 9: PDEM against Monte Carlo (grey: the random zone's passage, over which the deviation is taken)")
+    return _save(fig, folder, "fig09-mean-std.png")
+
+
+def _envelope(t: np.ndarray, values: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Block maxima of values over blocks of ``width`` seconds (times: block centres), for legible log plots."""
+    size = max(1, int(round(width / (t[1] - t[0]))))
+    m = values.size // size * size
+    return t[:m].reshape(-1, size).mean(axis=1), values[:m].reshape(-1, size).max(axis=1)
+
+
+def figure_deviation(ver: dict, folder: Path, envelope: float = 0.01) -> str:
+    """|PDEM − exact| at each n, |MCS − exact| and |PDEM − MCS| over the zone passage, % of the exact maximum
+    (maxima over ``envelope``-second blocks)."""
     responses = list(ver["responses"])
     fig = _figure(12, 7.5)
-    axes = fig.subplots(2, len(responses) + 0, squeeze=False)
+    axes = fig.subplots(2, len(responses), squeeze=False)
     t0, t1 = ver["window"]
     for j, requested in enumerate(responses):
         entry = ver["responses"][requested]
-        mcs = entry["mcs"]
-        inside = (mcs.time >= t0) & (mcs.time <= t1)
+        mcs, exact = entry["mcs"], entry["exact"]
+        inside = (exact.time >= t0) & (exact.time <= t1)
+        t = exact.time[inside]
         for i, name in enumerate(("mean", "std")):
             ax = axes[i, j]
-            scale = np.abs(getattr(mcs, name)[inside]).max()
-            se = getattr(mcs, f"{name}_standard_error")
-            ax.fill_between(mcs.time[inside], 0, 100 * se[inside] / scale, color="0.8",
-                            label="MCS standard error")
-            ax.fill_between(mcs.time[inside], 0, 200 * se[inside] / scale, color="0.9", zorder=0,
-                            label="2 × MCS standard error")
-            for n, row in sorted(entry["sizes"].items()):
-                deviation = np.abs(getattr(row["pdem"], name) - getattr(mcs, name))
-                ax.plot(mcs.time[inside], 100 * deviation[inside] / scale, lw=0.7, label=f"PDEM n = {n}")
+            scale = np.abs(getattr(exact, name)[inside]).max()
+            se = getattr(mcs, f"{name}_standard_error")[inside]
+            ax.fill_between(*_envelope(t, 100 * se / scale, envelope), color="0.85", label="MCS standard error")
+            for k, (n, row) in enumerate(sorted(entry["sizes"].items())):
+                deviation = np.abs(getattr(row["pdem"], name) - getattr(exact, name))[inside]
+                ax.plot(*_envelope(t, 100 * deviation / scale, envelope), lw=0.8, color=f"C{k}",
+                        label=f"PDEM n = {n} − exact")
+            ax.plot(*_envelope(t, 100 * np.abs(getattr(mcs, name) - getattr(exact, name))[inside] / scale, envelope),
+                    lw=0.8, color="k", label=f"MCS ({mcs.n_samples}) − exact")
+            ax.plot(*_envelope(t, 100 * np.abs(getattr(entry["pdem"], name) - getattr(mcs, name))[inside] / scale,
+                               envelope), lw=0.8, color="m", ls="--", label=f"PDEM n = {entry['pdem'].n} − MCS")
             ax.axhline(1.0, color="k", lw=0.7, ls=":")
-            ax.set(xlabel="time [s]", ylabel=f"|PDEM − MCS| of the {name} [% of max]", yscale="log",
+            ax.set(xlabel="time [s]", ylabel=f"|deviation| of the {name} [% of max]", yscale="log",
                    ylim=(1e-3, 30), title=requested)
             ax.grid(alpha=0.3, which="both")
             if i == j == 0:
-                ax.legend(fontsize=7, ncols=2, loc="lower left")
-    fig.suptitle("PDEM − MCS over the zone passage, as % of the MCS maximum (dotted: 1 %)")
+                ax.legend(fontsize=6.5, ncols=2, loc="lower left")
+    fig.suptitle(f"Deviations over the zone passage, as % of the largest exact value; maxima over {1000 * envelope:g} ms "
+                 "(dotted: 1 %)")
     return _save(fig, folder, "fig09-deviation-over-time.png")
+
+
+def figure_histories_zoom(study: Study, sens: dict, folder: Path, half_width: float = 0.06) -> str:
+    """Fig. 10(b): the 78 rail displacement histories around the largest |value| of the reference case,
+    coloured by the factor varied (darker: higher level)."""
+    requested = find_response(study.spec.responses, "displacement:rail.z")
+    factors = [str(f) for f in study.array("points", "factor")]
+    levels = study.array("points", "level")
+    time = study.time()
+    series = study.history(requested)
+    reference = sens["reference"]
+    q = next(i for i in range(len(factors)) if levels[i] == reference)
+    k = int(np.argmax(np.abs(series[q])))
+    keep = (time >= time[k] - half_width) & (time <= time[k] + half_width)
+    fig = _figure(11, 4.6)
+    ax = fig.subplots()
+    n_levels = int(levels.max())
+    for f, name in enumerate(sens["factors"]):
+        for i in np.flatnonzero(np.array(factors) == name):
+            shade = 0.35 + 0.65 * (levels[i] - 1) / max(1, n_levels - 1)
+            ax.plot(time[keep], series[i, keep] * MM, color=to_rgba(f"C{f}", shade), lw=0.8,
+                    label=name if levels[i] == n_levels else None)
+    ax.set(xlabel="time [s]", ylabel=_label(requested),
+           title=f"Fig. 10(b): the {series.shape[0]} histories near the largest deflection (darker: higher level)")
+    ax.legend(fontsize=8, ncols=3)
+    ax.grid(alpha=0.3)
+    return _save(fig, folder, "fig10b-histories-zoom.png")
 
 
 def figure_bounds_convergence(case: dict, time: np.ndarray, folder: Path) -> str:
@@ -543,16 +770,21 @@ def figure_bounds_convergence(case: dict, time: np.ndarray, folder: Path) -> str
     return _save(fig, folder, "fig-case-bounds-convergence.png")
 
 
-def figure_seeds(seeds: dict[int, dict], paper: dict, folder: Path) -> str:
+def figure_seeds(seeds: dict[int, dict], paper: dict, folder: Path, main_seed: int | None = None) -> str:
     responses = list(next(iter(seeds.values())))
     fig = _figure(12, 3.6)
     axes = fig.subplots(1, len(responses))
+    order = sorted(seeds)
     for ax, requested in zip(axes, responses, strict=True):
         factor, unit = _scale(requested)
-        values = [abs(seeds[s][requested]["value"]) * factor for s in sorted(seeds)]
-        ax.plot(sorted(seeds), values, "o", color="C0", label="our model, one seed each")
+        values = [abs(seeds[s][requested]["value"]) * factor for s in order]
+        ax.plot(range(len(order)), values, "o", color="C0", label="our model, one seed each")
+        if main_seed in order:
+            ax.plot([order.index(main_seed)], [values[order.index(main_seed)]], "o", color="C1", ms=8,
+                    label=f"seed {main_seed} (the paper studies)")
         if requested in paper:
             ax.axhline(abs(paper[requested]) * factor, color="C3", ls="--", label="paper (mean at the peak)")
+        ax.set_xticks(range(len(order)), [str(s) for s in order], fontsize=7)
         ax.set(xlabel="irregularity seed", ylabel=f"max |{requested.split(':')[1]}| [{unit}]",
                title=_label(requested), ylim=(0, None))
         ax.grid(alpha=0.3)
@@ -663,18 +895,29 @@ class Stores:
     seeds: dict[int, Study]
     smooth: Study | None
     alternatives: dict[str, dict[str, Study | None]]
+    #: role ("verification", "sensitivity", "case") → the newest study of that example whose run has
+    #: not finished, where the store holds no completed one
+    unfinished: dict[str, Study] = field(default_factory=dict)
 
     @classmethod
     def find(cls, store_dir: Path) -> Stores:
-        def opened(name: str) -> Study | None:
-            study_id = find_study(store_dir, name)
+        def opened(name: str, completed: bool = True) -> Study | None:
+            study_id = find_study(store_dir, name, completed)
             return None if study_id is None else Study.open(store_dir, study_id)
 
         seeds = {seed: s for seed in SPREAD_SEEDS if (s := opened(f"paper-seed-{seed}")) is not None}
         alternatives = {key: {"case": opened(f"paper-alt-{key}-case"), "ks": opened(f"paper-alt-{key}-ks")}
                         for key in ALTERNATIVES}
-        return cls(opened(EXAMPLES["verification"]), opened(EXAMPLES["sensitivity"]), opened(EXAMPLES["case"]),
-                   seeds, opened("paper-smooth"), alternatives)
+        main = {role: opened(name) for role, name in EXAMPLES.items()}
+        unfinished = {role: s for role, name in EXAMPLES.items()
+                      if main[role] is None and (s := opened(name, completed=False)) is not None}
+        return cls(main["verification"], main["sensitivity"], main["case"], seeds, opened("paper-smooth"),
+                   alternatives, unfinished)
+
+    def any_study(self) -> Study | None:
+        """A paper study of the main irregularity sample (for Fig. 8: every paper study shares it)."""
+        return next((s for s in (self.case, self.sensitivity, self.verification, *self.unfinished.values())
+                     if s is not None), None)
 
     def sample_studies(self) -> dict[int, Study]:
         """Sensitivity studies by irregularity seed: the main one (its seed) and the spread runs."""
@@ -684,8 +927,9 @@ class Stores:
 
 def _runs_table(stores: Stores) -> list[str]:
     rows = []
-    listed = [("verification (§3.1)", stores.verification), ("sensitivity (§3.2)", stores.sensitivity),
-              ("case study (§3.3)", stores.case)]
+    listed = [(f"{label} (§{section})", getattr(stores, role) or stores.unfinished.get(role))
+              for role, label, section in (("verification", "verification", "3.1"),
+                                           ("sensitivity", "sensitivity", "3.2"), ("case", "case study", "3.3"))]
     listed += [(f"k_s, c_s over irregularity seed {seed}", s) for seed, s in sorted(stores.seeds.items())]
     listed += [("six factors on smooth track", stores.smooth)]
     listed += [(f"alternative: {key}, {kind}", s) for key, kinds in stores.alternatives.items()
@@ -695,6 +939,11 @@ def _runs_table(stores: Stores) -> list[str]:
             rows.append([role, "not in the store", "", "", "", ""])
             continue
         times = study.run_times()
+        if not study.complete:
+            rows.append([role, f"`{study.study_id}` (**incomplete**, {study.progress_text()})", study.spec.analysis,
+                         str(times.get("simulations", "")), "", f"{times['median_seconds']:.2f} s"
+                         if "median_seconds" in times else ""])
+            continue
         rows.append([role, f"`{study.study_id}`", study.spec.analysis, str(times.get("simulations", "")),
                      f"{times['wall_hours'] * 60:.1f} min" if "wall_hours" in times else "",
                      f"{times['median_seconds']:.2f} s" if "median_seconds" in times else ""])
@@ -720,8 +969,12 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
     body: list[str] = []
     context: dict[str, Any] = {}
 
-    if stores.case is not None:
-        sample = irregularity_sample(stores.case)
+    incomplete = _incomplete_note(stores)
+    if incomplete:
+        lines += incomplete
+    any_study = stores.any_study()
+    if any_study is not None:
+        sample = irregularity_sample(any_study)
         context["sample"] = sample
         body += ["## 1. The irregularity sample (Fig. 8)", "",
                  img(figure_irregularity(sample, figures), "irregularity sample"), "",
@@ -734,24 +987,35 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
                  "almost rigidly: the car body's displacement and acceleration depend on the phases of a "
                  "few long harmonics, i.e. on the sample (§5).", ""]
 
-    if stores.verification is not None:
-        ver = verification_figures(stores.verification)
+    verification = stores.verification or stores.unfinished.get("verification")
+    if verification is not None and _points_done(verification) and _mcs_done(verification) >= 4:
+        ver = verification_figures(verification)
         context["verification"] = ver
-        body += _verification_section(stores.verification, ver, figures, img)
+        body += _verification_section(verification, ver, figures, img)
         rows += _verification_rows(ver)
+    else:
+        body += _missing_section("2. PDEM against Monte Carlo (Section 3.1, Fig. 9)", "verification", verification)
+        rows += _missing_rows("verification", verification)
 
     if stores.sensitivity is not None:
         sens = sensitivity_figures(stores.sensitivity)
         context["sensitivity"] = sens
         body += _sensitivity_section(stores.sensitivity, sens, figures, img, stores.smooth)
         rows += _sensitivity_rows(sens, stores)
+    else:
+        body += _missing_section("3. Sensitivity (Section 3.2, Figs. 10–11)", "sensitivity",
+                                 stores.unfinished.get("sensitivity"))
+        rows += _missing_rows("sensitivity", stores.unfinished.get("sensitivity"))
 
     if stores.case is not None:
         responses = [r for r in stores.case.spec.responses]
         case = case_figures(stores.case, responses)
         context["case"] = case
         body += _case_section(stores.case, case, figures, img)
-        rows += _case_rows(case, stores)
+        rows += _case_rows(case, stores, context)
+    else:
+        body += _missing_section("4. Case study (Section 3.3, Figs. 12–14)", "case", stores.unfinished.get("case"))
+        rows += _missing_rows("case", stores.unfinished.get("case"))
 
     if stores.seeds:
         body += _seeds_section(stores, figures, img, context)
@@ -764,12 +1028,84 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
     return out
 
 
+def _points_done(study: Study) -> bool:
+    done, total = study.progress().get("points", (0, 0))
+    return total > 0 and done == total
+
+
+def _mcs_done(study: Study) -> int:
+    return study.progress().get("mcs_points", (0, 0))[0]
+
+
+def _incomplete_note(stores: Stores) -> list[str]:
+    """A plain statement, at the top of the report, of every paper study whose run has not finished."""
+    if not stores.unfinished:
+        return []
+    items = [f"- `{s.study_id}` ({EXAMPLES[role]}): {s.progress_text()}." for role, s in stores.unfinished.items()]
+    use = []
+    if "verification" in stores.unfinished:
+        v = stores.unfinished["verification"]
+        if _points_done(v) and _mcs_done(v) >= 4:
+            use.append(f"§2 compares PDEM with the {_mcs_done(v)} Monte Carlo samples completed so far instead of "
+                       f"{v.spec.mcs.n_samples}, so its Monte Carlo standard errors are larger than the paper's")
+        else:
+            use.append("§2 (the verification) is left out")
+    if "case" in stores.unfinished:
+        use.append("§4 (the case study) is left out: its GP points are not all done, and a part of a GP set is "
+                   "not a GP set")
+    if "sensitivity" in stores.unfinished:
+        use.append("§3 (the sensitivity study) is left out")
+    return ["**Incomplete.** These paper studies had not finished when this report was generated:", "", *items, "",
+            "So " + "; ".join(use) + ". Their rows in the comparison table say so. Rerun the script once they "
+            "have finished.", ""]
+
+
+def _missing_section(title: str, role: str, study: Study | None) -> list[str]:
+    state = "is not in the store" if study is None else f"has not finished (`{study.study_id}`, {study.progress_text()})"
+    return [f"## {title}", "", f"Not shown: the `{EXAMPLES[role]}` study {state}.", ""]
+
+
+def _missing_rows(role: str, study: Study | None) -> list[Row]:
+    """The paper's numbers of a study that cannot be computed yet, with ours left empty."""
+    reason = ("not computed: " + (f"`{EXAMPLES[role]}` not in the store" if study is None
+                                  else f"`{study.study_id}` incomplete ({study.progress_text()})"))
+    nan = float("nan")
+    rows: list[Row] = []
+    if role == "verification":
+        for what in ("rail displacement", "rail acceleration"):
+            rows += [Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0, nan, "%", limit=True,
+                         explanation=reason) for name in ("mean", "std")]
+            rows.append(Row("3.1", f"PDEM points for < 1 % ({what})", 400, nan, "points", explanation=reason))
+    elif role == "sensitivity":
+        rows += [Row("3.2", f"Δ of the peak rail displacement, k_s at S{level}", paper, nan, "%", explanation=reason)
+                 for level, paper in PAPER_KS_DELTA.items()]
+        rows += [Row("3.2", f"max \\|Δ\\| of the peak rail displacement, {name}", PAPER_DAMPING_DELTA_LIMIT, nan, "%",
+                     limit=True, explanation=reason) for name in ("c_b", "c_s")]
+    else:
+        for kind in PAPER_CASE:
+            paper = _paper_at_peak(kind)
+            factor, unit = _scale(kind)
+            what = _label(kind).split(" [")[0]
+            for name, label in _CASE_QUANTITIES:
+                if name == "spread" and not kind.startswith("displacement"):
+                    continue
+                rows.append(Row("3.3", f"{what} at the peak, {label}", paper[name] * factor, nan, unit,
+                                explanation=reason))
+            for name, label, stated in _paper_percentages(kind):
+                rows.append(Row("3.3", f"{what} at the peak, {label}", paper[name], nan, "%",
+                                note=stated, explanation=reason))
+        rows.append(Row("3.3", "spread of the car body displacement / spread of the rail displacement", 0.73 / 0.72,
+                        nan, "", explanation=reason))
+    return rows
+
+
 MODEL_NOTE = [
     "**Model.** The vertical half-track model of `docs/model.md` (10 DOF per car; rail Euler–Bernoulli "
     "beam on pads, sleepers, ballast and subgrade blocks; Hertz contact; k_b, c_b, k_s, c_s per sleeper, "
-    "shared by both rails). The paper's model is 3D (38 DOF per car, Kalker creep); our 3D model is not "
-    "on main yet, so every figure here is the vertical model's. Vertical responses on tangent track "
-    "with a vertical irregularity are what the 3D model adds least to.",
+    "shared by both rails). The paper's model is 3D (38 DOF per car, Kalker creep). Every study here was run "
+    "with the vertical model, before the repository's 3D model (`model: \"3d\"`, docs/model.md §12–13) was "
+    "merged; vertical responses on tangent track with a vertical irregularity only are what the 3D model adds "
+    "least to.",
     "",
     "**Readings.** Table 1, Table 2 and Table A-1 are missing from the paper; we use the reconstruction "
     "of `parameters.md` §1.7 (ranges; μ = mid-range, σ = range/6) and §2.5 (a CRH3/Velaro vehicle). "
@@ -783,65 +1119,129 @@ MODEL_NOTE = [
 
 # ----------------------------------------------------------------------------------------- §3.1
 def _verification_section(study: Study, ver: dict, figures: Path, img) -> list[str]:
-    n_design, n_mcs = study.spec.design.n, ver["n_mcs"]
+    n_design, n_planned = study.spec.design.n, ver["n_mcs"]
+    n_mcs = min(entry["mcs"].n_samples for entry in ver["responses"].values())
     t0, t1 = ver["window"]
-    lines = ["## 2. PDEM against Monte Carlo (Section 3.1, Fig. 9)", "",
+    partial = [] if not ver["partial"] else [
+        f"**Incomplete:** the run had {n_mcs} of its {n_planned} Monte Carlo samples done when this report was "
+        f"generated, so Monte Carlo here is over those {n_mcs} (independent draws, so a smaller Monte Carlo run; the "
+        "same statistics function as the pipeline's `mcs` stage). Its standard errors are √"
+        f"({n_planned}/{n_mcs}) = {math.sqrt(n_planned / n_mcs):.2f} times those of the full run.", ""]
+    first = next(iter(ver["responses"].values()))
+    exact = first["exact"]
+    lines = ["## 2. PDEM against Monte Carlo (Section 3.1, Fig. 9)", "", *partial,
              f"1 motor + 1 trailer car at {study.spec.speed_kmh:g} km/h, k_pc ~ N(79, 8.5) MN/m for the whole "
-             f"zone; PDEM with the {n_design}-point GP set against Monte Carlo with {n_mcs} samples of the same "
-             f"input. Deviations are the largest over the zone passage ({t0:.3f}–{t1:.3f} s) of "
-             "|PDEM − MCS|, as a percentage of the largest |MCS value| in it (the pipeline's `comparison`); the "
-             "MCS standard errors are normalised the same way. PDEM at n < "
+             f"zone; PDEM with the {n_design}-point {study.spec.design.method.upper()} set (equal probabilities) "
+             f"against Monte Carlo with {n_mcs} samples of the same input. Deviations are the largest over the zone "
+             f"passage ({t0:.3f}–{t1:.3f} s) of |PDEM − MCS|, as a percentage of the largest |MCS value| in it (the "
+             "pipeline's `comparison`); the MCS standard errors are normalised the same way. PDEM at n < "
              f"{n_design} re-solves the GDEE on the first n stored points, which are the n-point GP set.", "",
-             *[img(service_plot(study, f"pdem-vs-mcs-{k}", figures, "fig09"), "PDEM against MCS") + "\n"
-               for k in range(len(study.spec.responses))],
-             img(figure_deviation(ver, figures), "deviation over time"), ""]
+             "**A reference without Monte Carlo's noise.** With one random parameter, every simulation of the study "
+             f"(the {n_design} points and the {n_mcs} samples: {exact.n} values of k_pc, z = "
+             f"{exact.z_range[0]:.2f} to {exact.z_range[1]:.2f} in standard-normal units) samples the response as "
+             "a function of k_pc. Interpolated linearly between them at each time and integrated by Gauss–Hermite "
+             "quadrature (80 nodes; beyond the outermost simulations a straight line through the ten outermost), "
+             "it gives the exact mean and std to within "
+             + ", ".join(f"{100 * e['exact_error']['mean']:.1g} % (mean) and {100 * e['exact_error']['std']:.1g} % "
+                         f"(std) for `{r}`" for r, e in ver["responses"].items())
+             + " (the largest change with half the simulations or half the nodes). Deviations from it are normalised "
+             "by its own largest |value| in the window.", "",
+             img(figure_pdem_mcs(ver, figures), "PDEM against MCS, mean and std"), ""]
+    if study.complete:
+        lines += [img(service_plot(study, f"pdem-vs-mcs-{k}", figures, "fig09"), "PDEM against MCS") + "\n"
+                  for k in range(len(study.spec.responses))]
+    lines += [img(figure_deviation(ver, figures), "deviation over time"), ""]
+    design_error = ver["design_std_error"]
     rows = []
     for requested, entry in ver["responses"].items():
         for n, row in sorted(entry["sizes"].items()):
-            c = row["comparison"]
-            rows.append([f"`{requested}`", str(n), f"{100 * c['mean_deviation']:.3f}",
+            c, e = row["comparison"], row["against_exact"]
+            rows.append([f"`{requested}`", f"PDEM, n = {n}", f"{100 * c['mean_deviation']:.3f}",
                          f"{100 * c['mean_standard_error']:.3f}", f"{100 * c['std_deviation']:.3f}",
-                         f"{100 * c['std_standard_error']:.3f}"])
-    lines += _table(["response", "PDEM points", "mean deviation [%]", "MCS s.e. of the mean [%]",
-                     "std deviation [%]", "MCS s.e. of the std [%]"], rows)
+                         f"{100 * c['std_standard_error']:.3f}", f"{100 * e['mean_deviation']:.3f}",
+                         f"{100 * e['std_deviation']:.3f}", _pct(100 * design_error[n], 2)])
+        v = entry["voronoi"]
+        rows.append([f"`{requested}`", f"PDEM, n = {n_design}, Voronoi-cell probabilities",
+                     f"{100 * v['comparison']['mean_deviation']:.3f}", "", f"{100 * v['comparison']['std_deviation']:.3f}",
+                     "", f"{100 * v['against_exact']['mean_deviation']:.3f}",
+                     f"{100 * v['against_exact']['std_deviation']:.3f}", ""])
+        m = entry["mcs_against_exact"]
+        rows.append([f"`{requested}`", f"MCS, {entry['mcs'].n_samples} samples", "", "", "", "",
+                     f"{100 * m['mean_deviation']:.3f}", f"{100 * m['std_deviation']:.3f}", ""])
+    lines += _table(["response", "estimate", "mean deviation from MCS [%]", "MCS s.e. of the mean [%]",
+                     "std deviation from MCS [%]", "MCS s.e. of the std [%]", "mean deviation from exact [%]",
+                     "std deviation from exact [%]", "std of z over the design's points − 1"], rows)
     for requested, entry in ver["responses"].items():
         needed = points_needed(entry["sizes"])
-        full = entry["sizes"][max(entry["sizes"])]
-        mcs, pdem = entry["mcs"], full["pdem"]
-        inside = (mcs.time >= t0) & (mcs.time <= t1)
-        ratio = {}
-        for name in ("mean", "std"):
-            deviation = np.abs(getattr(pdem, name) - getattr(mcs, name))[inside]
-            se = getattr(mcs, f"{name}_standard_error")[inside]
-            ratio[name] = (float(np.median(deviation / np.maximum(se, 1e-300))),
-                           float(np.mean(deviation <= 2 * se)))
-        lines += [f"- `{requested}`: "
+        exact_needed = points_needed(entry["sizes"], against="against_exact")
+        largest = max(entry["sizes"])
+        e = entry["sizes"][largest]["against_exact"]
+        lines += [f"- `{requested}`: against MCS, "
                   + (f"every n ≥ {needed} of those tried keeps both deviations below 1 %" if needed else
                      "no n tried keeps both deviations below 1 %")
-                  + f". At n = {max(entry['sizes'])} the deviation over time is a median "
-                  f"{ratio['mean'][0]:.2f} MCS standard errors for the mean and {ratio['std'][0]:.2f} for the std; "
-                  f"it is within 2 standard errors at {100 * ratio['mean'][1]:.0f} % / {100 * ratio['std'][1]:.0f} % "
-                  "of the times."]
+                  + "; against the exact reference, "
+                  + (f"every n ≥ {exact_needed} of those tried does" if exact_needed else "no n tried does")
+                  + f" (at n = {largest}: mean {100 * e['mean_deviation']:.3f} %, std {100 * e['std_deviation']:.2f} %; "
+                  f"with Voronoi-cell probabilities {100 * entry['voronoi']['against_exact']['std_deviation']:.2f} % "
+                  "on the std)."]
+    from_n = next((n for n in sorted(design_error) if all(abs(design_error[m]) < 0.01 for m in design_error if m >= n)),
+                  None)
+    gdee = max(entry["gdee_against_points"]["std_deviation"] for entry in ver["responses"].values())
+    mean_worst = max(row["against_exact"]["mean_deviation"] for entry in ver["responses"].values()
+                     for row in entry["sizes"].values())
+    voronoi = max(entry["voronoi"]["against_exact"]["std_deviation"] for entry in ver["responses"].values())
+    listed = ", ".join(str(n) for n in sorted(design_error) if n >= (from_n or math.inf))
+    lines += ["", "**Where the std's error comes from.** At n = "
+              f"{n_design} PDEM's std differs from the plain equal-weight std of its {n_design} histories by at most "
+              f"{100 * gdee:.2g} % (the GDEE's own diffusion), and the response is nearly linear in k_pc, so the std's "
+              "error is that of the point set: the last column is the std of the standard-normal variable over the "
+              "first n points of the design, minus 1 (from the design alone, so also for n the study did not run). It "
+              f"is {_pct(100 * design_error[n_design], 2)} at n = {n_design}"
+              + (f", and below 1 % in magnitude for every listed n ≥ {from_n} ({listed})" if from_n else "") + ". "
+              "So with this design and equal probabilities the std needs about "
+              + (f"{from_n} points" if from_n else "more points than listed") + " for < 1 %, while the mean is within "
+              f"{100 * mean_worst:.2f} % for every n tried. Voronoi-cell probabilities (here exact: the normal mass "
+              f"between midpoints in z) bring the std's deviation at n = {n_design} to {100 * voronoi:.2f} %.", ""]
     se = 100 / math.sqrt(2 * (n_mcs - 1))
-    lines += ["", f"With {n_mcs} samples the Monte Carlo standard error of a standard deviation is about "
-              f"1/√(2(n − 1)) = {se:.2f} % of it (normal samples), so a PDEM–MCS difference of the std below "
-              f"about {2 * se:.1f} % (2 standard errors) cannot be told from Monte Carlo's own noise.", ""]
+    lines += [f"With {n_mcs} samples the Monte Carlo standard error of a standard deviation is about "
+              f"1/√(2(n − 1)) = {se:.2f} % of it (normal samples), so against Monte Carlo a PDEM–MCS difference of "
+              f"the std below about {2 * se:.1f} % (2 standard errors) cannot be told from Monte Carlo's own noise; "
+              "the exact reference has no such floor.", ""]
     return lines
 
 
 def _verification_rows(ver: dict) -> list[Row]:
     rows = []
+    design_error = ver["design_std_error"]
     for requested, entry in ver["responses"].items():
         c = entry["stored"]
+        n_mcs = entry["mcs"].n_samples
+        largest = max(entry["sizes"])
+        exact = entry["sizes"][largest]["against_exact"]
         what = _label(requested).split(" [")[0]
         for name in ("mean", "std"):
-            rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0,
-                            100 * c[f"{name}_deviation"], "%", note=f"MCS s.e. {100 * c[f'{name}_standard_error']:.2f} %",
-                            limit=True, key=f"deviation-{name}"))
-        needed = points_needed(entry["sizes"])
-        rows.append(Row("3.1", f"PDEM points for < 1 % ({what})", 400, float(needed or np.nan), "points",
-                        note="n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"])),
-                        explanation="The paper used 400 points and does not say how many were needed.", key="points"))
+            deviation, se = 100 * c[f"{name}_deviation"], 100 * c[f"{name}_standard_error"]
+            to_exact = 100 * exact[f"{name}_deviation"]
+            explanation = ""
+            if deviation >= 1.0 or to_exact >= 1.0:
+                explanation = (f"against MCS {'within' if deviation <= 2 * se else 'beyond'} 2 standard errors "
+                               f"({2 * se:.2f} %); against the exact reference {to_exact:.2f} %"
+                               + (f", the {largest}-point design's own std error ({_pct(100 * design_error[largest], 2)}"
+                                  " for z, §2)" if name == "std" else "") + "")
+            rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0, deviation, "%",
+                            note=f"MCS: {n_mcs} samples" + (" (run incomplete)" if ver["partial"] else "")
+                            + f", s.e. {se:.2f} %; PDEM − exact: {to_exact:.3f} %", limit=True,
+                            key=f"deviation-{name}", explanation=explanation))
+        needed = points_needed(entry["sizes"], against="against_exact")
+        from_n = next((n for n in sorted(design_error) if all(abs(design_error[m]) < 0.01 for m in design_error
+                                                            if m >= n)), None)
+        rows.append(Row("3.1", f"PDEM points for < 1 % on mean and std ({what})", 400, float(needed or np.nan), "points",
+                        note="against the exact reference; n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"]))
+                        + (f"; the design's std of z is within 1 % from n = {from_n}" if from_n else ""),
+                        explanation="The paper used 400 points and does not say how many were needed"
+                        + ("" if needed else f"; at n = {largest} the std is {100 * exact['std_deviation']:.2f} % off, "
+                           f"the point set's own error ({_pct(100 * design_error[largest], 2)}), so about "
+                           f"{from_n or 'more'} equal-weight points are needed (§2)") + ".", key="points"))
     return rows
 
 
@@ -860,6 +1260,7 @@ def _sensitivity_section(study: Study, sens: dict, figures: Path, img, smooth_st
              f"peak |response| over the whole run, against S{reference}; for the car body also over the time its "
              "own wheels are on the random zone (table).", "",
              img(service_plot(study, "histories-0", figures, "fig10a"), "the 78 rail displacement histories"), "",
+             img(figure_histories_zoom(study, sens, figures), "the histories near the peak"), "",
              *[img(service_plot(study, f"sensitivity-{k}", figures, "fig10c" if k == 0 else "fig11"), requested) + "\n"
                for k, requested in enumerate(study.spec.responses)]]
     header = ["response", *[f"{f}: S1 / S{n_levels}" for f in factors], "ranking (max \\|Δ\\|)"]
@@ -988,8 +1389,16 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         alt = {k: v["delta"][rail]["k_s"][which] for k, v in alternatives.items()}
         seeds = {f"seed {k}": v["delta"][rail]["k_s"][which] for k, v in samples.items()}
         note = f"smooth track {smooth['delta'][rail]['k_s'][which]:+.1f} %" if smooth is not None else ""
-        rows.append(Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({'40' if level == 1 else '133'} "
-                        "MN/m)", paper, ours, "%", readings=alt, samples=seeds, note=note, key=f"ks-S{level}"))
+        row = Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({'40' if level == 1 else '133'} "
+                  "MN/m)", paper, ours, "%", readings=alt, samples=seeds, note=note, key=f"ks-S{level}")
+        if row.verdict() != "within the reconstruction" and seeds:
+            low, high = min(seeds.values()), max(seeds.values())
+            inside = low <= paper <= high
+            row.explanation = (f"one pad and one irregularity sample: over {len(seeds)} other samples ours spans "
+                               f"{low:+.1f} to {high:+.1f} %, which {'contains' if inside else 'does not contain'} the "
+                               "paper's value" + (f"; on smooth track {smooth['delta'][rail]['k_s'][which]:+.1f} %"
+                                                  if smooth is not None else "") + " (§7, item 1)")
+        rows.append(row)
     for name in ("c_b", "c_s"):
         ours = main["delta"][rail][name][2]
         basis = "damping ranges reconstructed (§1.7)"
@@ -997,8 +1406,16 @@ def _sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         extra = [f"seeds {min(seeds.values()):.2g}–{max(seeds.values()):.2g} %"] if seeds else []
         if smooth is not None:
             extra.append(f"smooth track {smooth['delta'][rail][name][2]:.2g} %")
-        rows.append(Row("3.2", f"max \\|Δ\\| of the peak rail displacement, {name}", PAPER_DAMPING_DELTA_LIMIT, ours, "%",
-                        note=basis + ("; " + ", ".join(extra) if extra else ""), limit=True, key=f"damping-{name}"))
+        row = Row("3.2", f"max \\|Δ\\| of the peak rail displacement, {name}", PAPER_DAMPING_DELTA_LIMIT, ours, "%",
+                  note=basis + ("; " + ", ".join(extra) if extra else ""), limit=True, key=f"damping-{name}")
+        if row.verdict() == "exceeds it":
+            smooth_text = "" if smooth is None else (
+                f"; on smooth track {smooth['delta'][rail][name][2]:.2g} %, "
+                + ("within" if smooth["delta"][rail][name][2] < PAPER_DAMPING_DELTA_LIMIT else "still above")
+                + " the paper's bound")
+            row.explanation = ("the wheel passage excites the track's bounce on k_s near resonance at this pad, which "
+                               f"{name} damps" + smooth_text + " (§7, item 2)")
+        rows.append(row)
     return rows
 
 
@@ -1047,6 +1464,19 @@ def _case_section(study: Study, case: dict, figures: Path, img) -> list[str]:
                          f"{at['upper'] * factor:.4g}",
                          f"{row['change_from_previous'] * 100:.2f}" if "change_from_previous" in row else "–"])
     lines += _table(["response", "n", "lower at the peak", "mean", "upper", "max change of the bounds [%]"], rows)
+    tail = 0.5 * (1 - p)
+    changes = {r: e["sizes"][n].get("change_from_previous") for r, e in case["responses"].items()}
+    changes = {r: c for r, c in changes.items() if c is not None}
+    previous = max((m for m in CASE_SIZES if m < n), default=None)
+    if changes and previous is not None:
+        worst = max(changes, key=changes.get)
+        lines += [f"From n = {previous} to n = {n} the bounds move by at most {100 * changes[worst]:.2f} % of the widest "
+                  f"interval (`{worst}`), the median over the {len(changes)} responses "
+                  f"{100 * float(np.median(list(changes.values()))):.2f} %. With equal probabilities 1/n, Eq. 31's "
+                  f"{100 * tail:.2f} % quantile lies inside the outermost point's density packet until "
+                  f"1/n < {tail:.4f}, i.e. n < {1 / tail:.0f}: below that the bounds are the smallest and largest "
+                  "of the n responses (spread by the GDEE's diffusion) and widen as n grows, so part of the change "
+                  f"with n is this, not noise. n = {n} is the first size tried past {1 / tail:.0f}.", ""]
     return lines
 
 
@@ -1064,12 +1494,37 @@ _CASE_QUANTITIES = (("magnitude", "\\|mean\\|"), ("outer", "\\|outer bound\\|"),
 
 
 def _paper_at_peak(kind: str) -> dict[str, float]:
+    """The paper's values at the peak, in the terms of ``bounds_at_peak`` (the percentages from its bounds)."""
     lower, mean, upper = PAPER_CASE[kind]
     outer, inner = sorted((abs(lower), abs(upper)), reverse=True)
-    return {"magnitude": abs(mean), "outer": outer, "inner": inner, "spread": upper - lower}
+    return {"magnitude": abs(mean), "outer": outer, "inner": inner, "spread": upper - lower,
+            "up_percent": 100 * (outer - abs(mean)) / abs(mean), "down_percent": 100 * (abs(mean) - inner) / abs(mean)}
 
 
-def _case_rows(case: dict, stores: Stores) -> list[Row]:
+#: The percentages the paper's text states for the case study ("may be increased by … or decreased by …"), as
+#: (increase, decrease) in percent; the comparison uses those its own bounds give (parameters.md §0 on the slips).
+PAPER_CASE_PERCENT_TEXT = {
+    "displacement:car1.body.z": (4.86, 5.29),
+    "acceleration:car1.body.z": (12.82, 23.08),
+    "displacement:rail.z": (28.84, 17.31),
+}
+
+
+def _paper_percentages(kind: str) -> list[tuple[str, str, str]]:
+    """(key of bounds_at_peak, label, note on the paper's stated number) of the two case-study percentages."""
+    paper = _paper_at_peak(kind)
+    out = []
+    for name, label, stated in (("up_percent", "outer bound beyond \\|mean\\| [% of \\|mean\\|]",
+                                 PAPER_CASE_PERCENT_TEXT[kind][0]),
+                                ("down_percent", "inner bound short of \\|mean\\| [% of \\|mean\\|]",
+                                 PAPER_CASE_PERCENT_TEXT[kind][1])):
+        note = f"the text states {stated:.2f} %" + ("" if abs(stated - paper[name]) < 0.05 else
+                                                   f"; its own bounds give {paper[name]:.2f} %, used here")
+        out.append((name, label, note))
+    return out
+
+
+def _case_rows(case: dict, stores: Stores, context: dict | None = None) -> list[Row]:
     kinds = {find_response(case["responses"], kind): kind for kind in PAPER_CASE}
     kinds.pop(None, None)
     responses = list(kinds)
@@ -1099,12 +1554,140 @@ def _case_rows(case: dict, stores: Stores) -> list[Row]:
             rows.append(Row("3.3", f"{_label(requested).split(' [')[0]} at the peak, {label}", paper[name] * factor,
                             ours * factor, unit, readings={k: v * factor for k, v in readings.items()},
                             samples={k: v * factor for k, v in scaled.items()}, key=f"case-{kinds[requested]}-{name}"))
-    body = values.get(find_response(values, "displacement:car1.body.z"))
-    rail = values.get(find_response(values, "displacement:rail.z"))
-    if body and rail:
-        rows.append(Row("3.3", "spread of the car body displacement / spread of the rail displacement",
-                        0.73 / 0.72, body["spread"] / rail["spread"], "", key="spread-ratio"))
+        for name, label, note in _paper_percentages(kinds[requested]):
+            ours = entry["stored"][name]
+            # a relative width: under a reading, ours plus that reading's change at the alternatives' n
+            readings = {key: ours + alt["responses"][requested]["stored"][name] - base[name]
+                        for key, alt in alternatives.items()} if base is not None else {}
+            rows.append(Row("3.3", f"{_label(requested).split(' [')[0]} at the peak, {label}", paper[name], ours, "%",
+                            readings=readings, note=note, key=f"case-{kinds[requested]}-{name}"))
+    body_key, rail_key = find_response(values, "displacement:car1.body.z"), find_response(values, "displacement:rail.z")
+    if body_key and rail_key:
+        ratio = values[body_key]["spread"] / values[rail_key]["spread"]
+
+        def at(c: dict, r: str) -> float:
+            return c["responses"][r]["stored"]["spread"]
+
+        sizes = {r: case["responses"][r]["sizes"].get(ALTERNATIVE_POINTS, {}).get("at_peak") for r in (body_key, rail_key)}
+        readings = {key: ratio * (at(alt, body_key) / at(alt, rail_key)) / (sizes[body_key]["spread"] / sizes[rail_key]
+                                                                           ["spread"])
+                    for key, alt in alternatives.items()} if all(sizes.values()) else {}
+        row = Row("3.3", "spread of the car body displacement / spread of the rail displacement",
+                  0.73 / 0.72, ratio, "", readings=readings, key="spread-ratio")
+        if row.verdict() != "within the reconstruction":
+            row.explanation = (f"near 1 in both, the coupling the paper points out (the car body's interval is the "
+                               f"track's deflection change carried up); ours is {ratio:.2f}"
+                               + (" and " + ", ".join(f"{v:.2f} ({k})" for k, v in readings.items())
+                                  + " under the readings" if readings else "")
+                               + "; the two peaks are at different times, so the ratio need not be 1")
+        rows.append(row)
+    _explain_case(rows, stores, context if context is not None else {})
     return rows
+
+
+def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
+    """Fill in why each case-study number that differs by more than the reconstruction explains differs.
+
+    Numbers only from the stores: the spread over irregularity samples (car body), the quasi-static
+    deflection on smooth track and the k_s sensitivity (rail), and the car body's sensitivity to every
+    factor (the widths of the intervals). Adds the longer account to ``context["case_items"]`` (§7).
+    """
+    main = three_levels(stores.sensitivity) if stores.sensitivity is not None else None
+    smooth = three_levels(stores.smooth) if stores.smooth is not None else None
+    by_key = {row.key: row for row in rows if row.section == "3.3"}
+
+    def largest_delta(kind: str) -> tuple[float, str] | None:
+        if main is None:
+            return None
+        r = find_response(main["delta"], kind)
+        if r is None:
+            return None
+        f = max(main["delta"][r], key=lambda g: main["delta"][r][g][2])
+        return main["delta"][r][f][2], f
+
+    items = []
+    rail_mag = by_key.get("case-displacement:rail.z-magnitude")
+    rail_up = by_key.get("case-displacement:rail.z-up_percent")
+    ks = None
+    if main is not None:
+        r = find_response(main["delta"], "displacement:rail.z")
+        ks = main["delta"][r]["k_s"] if r else None
+    for row in rows:
+        if row.section != "3.3" or row.explanation or row.verdict() == "within the reconstruction":
+            continue
+        key = row.key
+        if "car1.body" in key and key.rsplit("-", 1)[1] in ("magnitude", "outer", "inner") and row.samples:
+            low, high = min(row.samples.values()), max(row.samples.values())
+            inside = low <= row.paper <= high
+            row.explanation = (f"the car body follows the sample's long wavelengths: over {len(row.samples)} other "
+                               f"samples ours would be {low:.3g}–{high:.3g} {row.unit}, which "
+                               + ("contains the paper's value" if inside else "does not reach the paper's value")
+                               + " (§5" + ("" if inside else "; §7") + ")")
+        elif "rail.z" in key and key.rsplit("-", 1)[1] in ("magnitude", "outer", "inner"):
+            parts = []
+            if smooth is not None:
+                r = find_response(smooth["reference"], "displacement:rail.z")
+                parts.append(f"the quasi-static part is {smooth['reference'][r] * MM:.3g} mm (smooth track, Table-2 "
+                             "means)")
+            if row.samples:
+                parts.append(f"other samples give {min(row.samples.values()):.3g}–{max(row.samples.values()):.3g} mm")
+            heavier = {k: v for k, v in row.readings.items() if v > row.ours}
+            if heavier:
+                k, v = max(heavier.items(), key=lambda kv: kv[1])
+                parts.append(f"the {k} reading gives {v:.3g} mm")
+            row.explanation = ("the rail's deflection under the wheel: " + "; ".join(parts)
+                               + f"; the paper's {row.paper:.3g} mm needs a softer track or heavier axle than our "
+                               "reconstruction (§7)")
+        elif "rail.z" in key:
+            if ks is not None and rail_up is not None:
+                row.explanation = (f"set by Table 2's σ (reconstructed) through the sensitivity: the paper's upper "
+                                   f"bound is {rail_up.paper / PAPER_KS_DELTA[1]:.2f} of its own Δ(k_s at S1) "
+                                   f"(+{rail_up.paper:.1f} of +{PAPER_KS_DELTA[1]:.0f} %), ours "
+                                   f"{rail_up.ours / ks[0]:.2f} (+{rail_up.ours:.1f} of +{ks[0]:.1f} %): our "
+                                   "track is less sensitive, the rule is the same (§7)")
+        elif "acceleration:car1.body" in key:
+            largest = largest_delta("acceleration:car1.body.z")
+            if largest is not None:
+                row.explanation = (f"ours is consistent with our sensitivity: no single factor over its whole range moves "
+                                   f"the car body acceleration by more than {largest[0]:.2g} % ({largest[1]}, §3); "
+                                   "the paper's own §3.2 calls it hardly affected, which its +23 / −13 % do not "
+                                   "match (§7)")
+        elif "displacement:car1.body" in key:
+            ratio = by_key.get("spread-ratio")
+            if ratio is not None and np.isfinite(ratio.ours):
+                row.explanation = (f"the car body moves with the track's deflection: its spread is {ratio.ours:.2f} of "
+                                   f"the rail's (paper {ratio.paper:.2f}), so it is as much smaller than the paper's as "
+                                   "our rail spread is (the rail rows)")
+    if rail_mag is not None and rail_mag.verdict() not in ("within the reconstruction",):
+        text = (f"**The rail displacement at the pad in the case study (paper {rail_mag.paper:.3g} mm at the peak of the "
+                f"mean; ours {rail_mag.ours:.3g} mm).** ")
+        if smooth is not None:
+            r = find_response(smooth["reference"], "displacement:rail.z")
+            quasi = smooth["reference"][r] * MM
+            text += (f"On smooth track at the Table-2 means our peak is {quasi:.3g} mm: the static deflection basin under "
+                     f"the heaviest wheels, set by the axle load and the reconstructed k_pc, k_b, k_s. The paper's value is "
+                     f"{rail_mag.paper / quasi:.2f} times that. ")
+        if rail_mag.readings:
+            text += "Under the alternative readings ours becomes " + ", ".join(
+                f"{v:.3g} mm ({k})" for k, v in rail_mag.readings.items()) + ". "
+        text += ("The paper's Tables 1, 2 and A-1 are missing, so its axle load and its per-sleeper or per-rail-seat "
+                 "reading of k_b and k_s are unknown; a 3D model on tangent track carries the same static wheel load on "
+                 "each rail, so the 3D model alone does not account for it. The widths of the intervals scale with the sensitivity")
+        if ks is not None and rail_up is not None:
+            text += (f": the paper's upper bound lies {rail_up.paper:.1f} % beyond its mean, {rail_up.paper / PAPER_KS_DELTA[1]:.2f} "
+                     f"of its Δ for k_s at S1 (+{PAPER_KS_DELTA[1]:.0f} %); ours {rail_up.ours:.1f} %, "
+                     f"{rail_up.ours / ks[0]:.2f} of our Δ (+{ks[0]:.1f} %)")
+        items.append(text + ".")
+    body_acc = by_key.get("case-acceleration:car1.body.z-up_percent")
+    largest = largest_delta("acceleration:car1.body.z")
+    if body_acc is not None and largest is not None:
+        items.append(
+            f"**The width of the car body acceleration's interval (paper +{body_acc.paper:.1f} % above the mean; ours "
+            f"+{body_acc.ours:.2f} %).** In our sensitivity study no factor moves the car body acceleration by more than "
+            f"{largest[0]:.2g} % over its whole Table-1 range ({largest[1]}), so four random factors at ±3σ cannot widen "
+            "its interval by tens of percent; the paper's Section 3.2 likewise finds it hardly affected. The paper's "
+            "+23 % / −13 % at the case study contradicts its own Fig. 11(a); we cannot tell which holds for its model.")
+    context.setdefault("case_items", []).extend(items)
 
 
 def _seeds_section(stores: Stores, figures: Path, img, context: dict) -> list[str]:
@@ -1122,7 +1705,8 @@ def _seeds_section(stores: Stores, figures: Path, img, context: dict) -> list[st
              "studies), with k_s and c_s at S1, S7 and S13: peaks over car 1's own zone passage for the car body, over "
              "the whole run for the track.", ""]
     by_seed = {seed: {r: {"value": v["reference"][r]} for r in responses} for seed, v in samples.items()}
-    lines += [img(figure_seeds(by_seed, paper, figures), "irregularity seeds"), ""]
+    main_seed = stores.sensitivity.spec.irregularity.seed if stores.sensitivity else None
+    lines += [img(figure_seeds(by_seed, paper, figures, main_seed), "irregularity seeds"), ""]
     rows = []
     for seed, v in samples.items():
         ks = v["delta"].get(rail, {}).get("k_s")
@@ -1143,9 +1727,14 @@ def _seeds_section(stores: Stores, figures: Path, img, context: dict) -> list[st
 
 def _alternatives_section(stores: Stores, context: dict) -> list[str]:
     lines = ["## 6. How much the reconstruction moves our numbers", "",
-             "The uncertainty column of the comparison table is the largest relative change of that number "
-             "under these alternative readings of the missing tables (and, for the car body, over the "
-             "irregularity samples of §5):", ""]
+             "The column *reconstruction* of the comparison table gives our number under each of these alternative "
+             "readings of the missing tables and its largest change from ours (as % of ours; in points for a "
+             "percentage). For the case study, ours is scaled by the relative change the reading makes at "
+             f"{ALTERNATIVE_POINTS} points (shifted by it for a percentage). The column *irregularity sample* does "
+             "the same over the other samples of §5 (the car body and rail peaks scale with the deterministic peak "
+             "at the means). Verdict: *within the reconstruction* when |paper − ours| is at most the largest change "
+             "under the readings; *within the sample spread* when it is at most the largest change under the "
+             "readings or the samples; *outside* otherwise. Every verdict but the first has an explanation.", ""]
     for key, (text, _) in ALTERNATIVES.items():
         studies = stores.alternatives[key]
         ran = [s.study_id for s in studies.values() if s is not None]
@@ -1153,8 +1742,8 @@ def _alternatives_section(stores: Stores, context: dict) -> list[str]:
                      f"study is rerun with its first {ALTERNATIVE_POINTS} GP points and compared with the first "
                      f"{ALTERNATIVE_POINTS} points of the base study; the k_s sensitivity at S1, S7, S13.")
     lines += ["", "The damping ranges of Table 1 and the σ = range/6 rule for every type but k_pc are "
-              "reconstructions too (parameters.md §1.7); the paper's own k_pc check supports the rule, and c_b, "
-              "c_s are found insensitive for any range of their order.", ""]
+              "reconstructions too (parameters.md §1.7) and are not varied here; the paper's own k_pc check "
+              "(μ = 79, σ = 8.5 MN/m for 53–104 MN/m) supports the rule.", ""]
     return lines
 
 
@@ -1284,11 +1873,18 @@ def _comparison_table(rows: list[Row]) -> list[str]:
     for row in rows:
         signed = row.unit == "%" and not row.limit
         paper = f"< {row.paper:g} {row.unit}" if row.limit else value(row.paper, row.unit, signed)
-        reading = "–" if row.uncertainty is None else f"{row.uncertainty:.0f} % (" + ", ".join(
-            f"{k}: {value(v, row.unit, signed)}" for k, v in row.readings.items()) + ")"
+        listed = ", ".join(f"{k}: {value(v, row.unit, signed)}" for k, v in row.readings.items())
+        if row.uncertainty is None:
+            reading = "–"
+        elif signed:
+            # a percentage: its change in points, not a percentage of a percentage
+            reading = f"±{row._distance(row.readings):.1f} points ({listed})"
+        else:
+            reading = f"{row.uncertainty:.0f} % ({listed})"
         if row.samples:
             values = list(row.samples.values())
-            sample = f"{row.sample:.0f} % ({value(min(values), row.unit, signed)} to " \
+            change = f"±{row._distance(row.samples):.1f} points" if signed else f"{row.sample:.0f} %"
+            sample = f"{change} ({value(min(values), row.unit, signed)} to " \
                      f"{value(max(values), row.unit, signed)} over {len(values)} seeds)"
         else:
             sample = "–"
@@ -1308,13 +1904,10 @@ def _comparison_table(rows: list[Row]) -> list[str]:
 
 
 def _explain(row: Row) -> str:
-    if row.verdict() in ("within", "meets it", "–"):
+    """The fallback of a row that needs an explanation and has none of its own (every builder sets one)."""
+    if row.verdict() in ("within the reconstruction", "meets it", "–"):
         return ""
-    return EXPLANATIONS.get(row.key, "see §7")
-
-
-#: Why a number differs from the paper's by more than the reconstruction explains (Row.key → text).
-EXPLANATIONS: dict[str, str] = {}
+    return "see §7"
 
 
 # =====================================================================================================

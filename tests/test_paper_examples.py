@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import copy
 import importlib
+import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -150,6 +152,19 @@ def test_reduced_verification_pdem_agrees_with_monte_carlo(reduced_store):
     stored = study.statistics("pdem", study.spec.responses[0])
     for name in ("mean", "std", "lower", "upper"):
         np.testing.assert_allclose(getattr(again, name), stored[name], rtol=0, atol=1e-12 * np.abs(stored["mean"]).max())
+    # the report's noise-free reference (quadrature over every simulation) agrees with Monte Carlo to within
+    # 4 of Monte Carlo's standard errors, and with itself on half the simulations far more closely
+    window = study.spec.analysis_window()
+    for requested in study.spec.responses:
+        exact = script.quadrature_reference(study, requested)
+        assert exact.n == REDUCED_POINTS + REDUCED_SAMPLES
+        mcs = SimpleNamespace(time=study.time("mcs"), **study.statistics("mcs", requested))
+        inside = (exact.time >= window[0]) & (exact.time <= window[1])
+        for name in ("mean", "std"):
+            gap = np.abs(getattr(mcs, name) - getattr(exact, name))[inside].max()
+            assert gap <= 4 * getattr(mcs, f"{name}_standard_error")[inside].max(), (requested, name)
+        halved = script._relative_max_deviation(script.quadrature_reference(study, requested, every=2), exact, window)
+        assert halved["mean_deviation"] < 1e-3 and halved["std_deviation"] < 0.02, (requested, halved)
 
 
 def test_reduced_sensitivity_damping_matters_far_less_than_stiffness(reduced_store):
@@ -202,9 +217,33 @@ def test_the_report_is_generated_from_the_stored_studies(reduced_store, tmp_path
     for id_ in ids.values():
         assert id_ in text
     assert "The paper's numbers beside ours" in text and "+48 %" in text and "6.99 mm" in text
+    assert "Incomplete" not in text and "not computed" not in text
     figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
-    assert {"fig08-irregularity.png", "fig09-pdem-vs-mcs-0.png", "fig09-deviation-over-time.png",
+    assert {"fig08-irregularity.png", "fig09-mean-std.png", "fig09-pdem-vs-mcs-0.png", "fig09-deviation-over-time.png",
             "fig10a-histories-0.png", "fig10c-sensitivity-0.png", "fig12-pdf-surface-1.png", "fig13-pdf-contour-0.png",
             "fig14-pdf-contour-2.png", "fig-case-bounds-convergence.png"} <= set(figures)
     for name in figures:
         assert name in text and (tmp_path / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_report_says_which_studies_are_incomplete(reduced_store, tmp_path):
+    """A verification whose Monte Carlo run stopped half-way is compared over its completed samples and
+    flagged; the missing studies' paper numbers are still listed, as not computed."""
+    import zarr
+
+    from workers import store
+
+    store_dir, ids = reduced_store
+    copy_dir = tmp_path / "store"
+    copy_dir.mkdir()
+    study_id = ids["paper-verification"]
+    path = store.study_path(store_dir, study_id)
+    shutil.copytree(path, copy_dir / path.name)
+    copied = store.study_path(copy_dir, study_id)
+    store.update_attrs(copied, status="running")
+    status = zarr.open_array(str(copied / "mcs_points" / "status"), mode="r+")
+    status[REDUCED_SAMPLES // 2:] = store.STATUS_PENDING
+    text = load_script().build_report(copy_dir, tmp_path / "report.md", tmp_path / "figures").read_text("utf-8")
+    assert "**Incomplete.**" in text and f"{REDUCED_SAMPLES // 2} of {REDUCED_SAMPLES} MCS samples" in text
+    assert f"Monte Carlo with {REDUCED_SAMPLES // 2} samples" in text
+    assert "not computed: `paper-case-study` not in the store" in text and "+48 %" in text and "6.99 mm" in text

@@ -7,6 +7,7 @@ paper-verification --store DIR`` and so on), and checks what the report states a
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pytest
 
 from workers import runner, store
 from workers.examples import example_spec
+from workers.study_spec import validate_spec
 
 
 pytestmark = pytest.mark.slow
@@ -26,15 +28,30 @@ def load_script():
     return importlib.import_module("scripts.paper_reproduction")
 
 
+def _same_study(stored_spec: str, spec) -> bool:
+    """Whether a stored spec (JSON) is the bundled example's, compared after re-validation by the current
+    StudySpec: a stored ``spec_hash`` changes whenever StudySpec gains a field with a default, this does not."""
+    try:
+        return validate_spec(json.loads(stored_spec)).spec_hash() == spec.spec_hash()
+    except ValueError:                       # no longer a valid spec: not the example's
+        return False
+
+
 def _study(name: str, tmp_path_factory):
-    """(store folder, study id) of a completed full-size run of the example."""
+    """(store folder, study id) of a completed full-size run of the example.
+
+    With ``TBTSS_PAPER_STORE`` the newest completed study in that store whose spec is the example's;
+    none there fails the test (it never falls back to hours of computing).
+    """
     spec = example_spec(name)
     given = os.environ.get("TBTSS_PAPER_STORE")
     if given:
         for study_id in store.list_studies(given):
             attrs = store.read_attrs(store.study_path(given, study_id))
-            if attrs.get("spec_hash") == spec.spec_hash() and attrs.get("status") == "completed":
+            if attrs.get("status") == "completed" and attrs.get("name") == spec.name and "spec" in attrs \
+                    and _same_study(attrs["spec"], spec):
                 return Path(given), study_id
+        pytest.fail(f"{given}: no completed study with the spec of the bundled {name} example")
     store_dir = tmp_path_factory.mktemp(name)
     outcome = runner.run(spec, store_dir)
     assert outcome.status == "completed", outcome.summary
