@@ -1606,6 +1606,8 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
         return main["delta"][r][f][2], f
 
     items = []
+    acc = _paper_at_peak("acceleration:car1.body.z")
+    acc_paper = f"+{acc['up_percent']:.0f} % / −{acc['down_percent']:.0f} %"
     rail_mag = by_key.get("case-displacement:rail.z-magnitude")
     rail_up = by_key.get("case-displacement:rail.z-up_percent")
     ks = None
@@ -1644,13 +1646,18 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
                                    f"bound is {rail_up.paper / PAPER_KS_DELTA[1]:.2f} of its own Δ(k_s at S1) "
                                    f"(+{rail_up.paper:.1f} of +{PAPER_KS_DELTA[1]:.0f} %), ours "
                                    f"{rail_up.ours / ks[0]:.2f} (+{rail_up.ours:.1f} of +{ks[0]:.1f} %): our "
-                                   "track is less sensitive, the rule is the same (§7)")
+                                   f"track is {'less' if ks[0] < PAPER_KS_DELTA[1] else 'more'} sensitive to k_s, "
+                                   + ("the ratio is about the same" if abs((rail_up.ours / ks[0])
+                                                                            / (rail_up.paper / PAPER_KS_DELTA[1]) - 1)
+                                      < 0.3 else "and the ratio differs too") + " (§7)")
         elif "acceleration:car1.body" in key:
             largest = largest_delta("acceleration:car1.body.z")
-            if largest is not None:
+            ours_width = max(by_key[k].ours for k in ("case-acceleration:car1.body.z-up_percent",
+                                                      "case-acceleration:car1.body.z-down_percent") if k in by_key)
+            if largest is not None and ours_width <= 2 * largest[0]:
                 row.explanation = (f"ours is consistent with our sensitivity: no single factor over its whole range moves "
                                    f"the car body acceleration by more than {largest[0]:.2g} % ({largest[1]}, §3); "
-                                   "the paper's own §3.2 calls it hardly affected, which its +23 / −13 % do not "
+                                   f"the paper's own §3.2 calls it hardly affected, which its {acc_paper} do not "
                                    "match (§7)")
         elif "displacement:car1.body" in key:
             ratio = by_key.get("spread-ratio")
@@ -1680,13 +1687,14 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
         items.append(text + ".")
     body_acc = by_key.get("case-acceleration:car1.body.z-up_percent")
     largest = largest_delta("acceleration:car1.body.z")
-    if body_acc is not None and largest is not None:
+    if body_acc is not None and largest is not None and largest[0] < 10:
         items.append(
             f"**The width of the car body acceleration's interval (paper +{body_acc.paper:.1f} % above the mean; ours "
             f"+{body_acc.ours:.2f} %).** In our sensitivity study no factor moves the car body acceleration by more than "
             f"{largest[0]:.2g} % over its whole Table-1 range ({largest[1]}), so four random factors at ±3σ cannot widen "
             "its interval by tens of percent; the paper's Section 3.2 likewise finds it hardly affected. The paper's "
-            "+23 % / −13 % at the case study contradicts its own Fig. 11(a); we cannot tell which holds for its model.")
+            f"{acc_paper} at the case study sit oddly with its own Fig. 11(a); we cannot tell which holds for its "
+            "model.")
     context.setdefault("case_items", []).extend(items)
 
 
@@ -1811,8 +1819,12 @@ def _disagreements_section(stores: Stores, context: dict) -> list[str]:
             f"ranges {min(v['delta'][r]['k_s'][0] for v in seeds.values()):+.1f} to "
             f"{max(v['delta'][r]['k_s'][0] for v in seeds.values()):+.1f} %, at S13 "
             f"{min(v['delta'][r]['k_s'][1] for v in seeds.values()):+.1f} to "
-            f"{max(v['delta'][r]['k_s'][1] for v in seeds.values()):+.1f} %. The paper's values lie inside these "
-            "ranges: a sensitivity read from one pad and one sample carries this much scatter, which the paper does "
+            f"{max(v['delta'][r]['k_s'][1] for v in seeds.values()):+.1f} %. "
+            + ("The paper's values lie inside these ranges" if all(
+                min(v['delta'][r]['k_s'][w] for v in seeds.values()) <= PAPER_KS_DELTA[level]
+                <= max(v['delta'][r]['k_s'][w] for v in seeds.values()) for w, level in ((0, 1), (1, 13)))
+               else "The paper's values are not both inside these ranges")
+            + ": a sensitivity read from one pad and one sample carries this much scatter, which the paper does "
             "not state.")
         cs, cs_smooth = main["delta"][r]["c_s"][2], smooth["delta"][r]["c_s"][2]
         mode = track_bounce_mode(spec)
@@ -1828,6 +1840,18 @@ def _disagreements_section(stores: Stores, context: dict) -> list[str]:
         spectra = {kind: spectrum_near_peak(stores.sensitivity, find_response(spec.responses, kind))
                    for kind in ("acceleration:ballast.z", "acceleration:subgrade.z", "acceleration:rail.z")}
         peaks = ", ".join(f"{kind.split(':')[1].split('.')[0]} {v['peak_frequency']:.0f} Hz" for kind, v in spectra.items())
+
+        def rank(study_levels: dict, kind: str, factor: str) -> int:
+            """1-based rank of a factor by max |Δ| for a response."""
+            delta = study_levels["delta"][find_response(study_levels["delta"], kind)]
+            return sorted(delta, key=lambda f: -delta[f][2]).index(factor) + 1
+
+        cs_ranks = {kind.split(":")[1].split(".")[0]: rank(main, kind, "c_s")
+                    for kind in ("acceleration:ballast.z", "acceleration:subgrade.z")}
+        ordinal = {1: "first", 2: "second", 3: "third", 4: "fourth", 5: "fifth", 6: "sixth"}
+        cs_text = ", ".join(f"{ordinal[v]} for the {k} acceleration" for k, v in cs_ranks.items())
+        cpc_smooth = rank(smooth, "acceleration:rail.z", "c_pc")
+        cpc_main = rank(main, "acceleration:rail.z", "c_pc")
         items.append(
             f"**c_s (paper: < 0.05 % on the rail displacement; ours {cs:.2f} %, {cs_smooth:.2f} % on smooth track), and "
             "the ballast and subgrade accelerations.** Sleeper, ballast block and rail share "
@@ -1837,12 +1861,12 @@ def _disagreements_section(stores: Stores, context: dict) -> list[str]:
             f"axles pass a point at {mode['bogie_passing']:.1f} Hz and the irregularity band reaches "
             f"{spec.irregularity.wavenumber_max * spec.speed / (2 * math.pi):.0f} Hz, so the wheel passage excites "
             "that bounce near resonance: around their peaks (S7, seed "
-            f"{seed}) the accelerations at the pad have their largest spectral amplitude at {peaks}. Its damper c_s then matters (second after k_s for the ballast and subgrade accelerations), "
+            f"{seed}) the accelerations at the pad have their largest spectral amplitude at {peaks}. Its damper c_s then matters (with the sample "
+            f"it ranks {cs_text}), "
             "and the dynamic wheel loads of the sample at this pad decide whether a stiffer pad or ballast raises or "
             "lowers those accelerations. On smooth track, where only the quasi-static basin passes, "
             f"{smooth_agree} of the {len(smooth_findings)} findings of Section 3.2 in the table of §3 hold in our "
-            "model (k_s > k_pc > k_b for every track response, c_b and c_s negligible, ballast and subgrade "
-            "accelerations rising with k_pc and k_b, c_pc third for the rail acceleration), against "
+            "model, against "
             f"{main_agree} of {len(main_findings)} with the sample. So the disagreement is one of dynamics at "
             "this pad and sample rather than of the model's statics; the c_s range itself is a reconstruction "
             "(parameters.md §1.7).")
@@ -1853,9 +1877,10 @@ def _disagreements_section(stores: Stores, context: dict) -> list[str]:
             f"({spec.irregularity.wavenumber_max * spec.speed / (2 * math.pi):.0f} Hz at {spec.speed_kmh:g} km/h), and "
             f"{100 * spectra['acceleration:rail.z']['below']:.0f} % of the energy of our rail acceleration around its "
             f"peak lies below {spectra['acceleration:rail.z']['split']:.0f} Hz: the passage of the deflection basin "
-            "and the track bounce above, far below the rail-on-pad resonance that c_pc damps. On smooth track c_pc "
-            "ranks third for the rail acceleration, as in the paper; with the sample, the bounce near resonance "
-            "dominates. The paper does not say what frequency content its rail acceleration has.")
+            "and the track bounce above, far below the rail-on-pad resonance that c_pc damps. c_pc ranks "
+            f"{ordinal[cpc_main]} of 6 for the rail acceleration with the sample and {ordinal[cpc_smooth]} on smooth "
+            "track (the paper: fourth, after the three stiffnesses). The paper does not say what frequency content "
+            "its rail acceleration has.")
     for text in context.get("case_items", []):
         items.append(text)
     for i, text in enumerate(items, start=1):
