@@ -432,9 +432,13 @@ def verification_figures(study: Study) -> dict[str, Any]:
     (``partial``: True); its PDEM points must all be done.
     """
     window = study.spec.analysis_window()
+    n_design = study.spec.design.n
+    sizes = sorted({*(m for m in VERIFICATION_SIZES if m < n_design), n_design})
+    # the design alone also at sizes the study did not run (2, 4 and 8 times its n)
     out: dict[str, Any] = {"window": window, "responses": {}, "n_mcs": int(study.spec.mcs.n_samples),
                            "partial": not study.complete,
-                           "design_std_error": design_std_error(study, (*VERIFICATION_SIZES, 800, 1600, 3200))}
+                           "design_std_error": design_std_error(study, (*sizes, 2 * n_design, 4 * n_design,
+                                                                        8 * n_design))}
     for requested in study.spec.responses:
         k = study.index(requested)
         if study.complete:
@@ -443,7 +447,7 @@ def verification_figures(study: Study) -> dict[str, Any]:
         else:
             mcs = mcs_of_completed_samples(study, requested)
         entry = {"mcs": mcs, "sizes": {}}
-        for n in sorted({*(m for m in VERIFICATION_SIZES if m < study.spec.design.n), study.spec.design.n}):
+        for n in sizes:
             pdem = pdem_of_first_points(study, requested, n)
             entry["sizes"][n] = {"comparison": compare_pdem_mcs(pdem, mcs, window=window), "pdem": pdem}
         full = entry["sizes"][study.spec.design.n]
