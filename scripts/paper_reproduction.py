@@ -552,6 +552,10 @@ def case_figures(study: Study, responses: list[str]) -> dict[str, Any]:
             if previous is not None:
                 change = max(np.abs(stats[b] - previous[b])[inside].max() for b in ("lower", "upper"))
                 row["change_from_previous"] = float(change / scale)
+                # at the peak of the stored mean (the paper's numbers): the bounds' change, % of the spread there
+                k = int(np.searchsorted(time, entry["stored"]["time"]))
+                at_peak = max(abs(float(stats[b][k] - previous[b][k])) for b in ("lower", "upper"))
+                row["change_at_peak"] = at_peak / float(stored["upper"][k] - stored["lower"][k])
             previous = stats
             entry["sizes"][n] = row
         out["responses"][requested] = entry
@@ -1239,9 +1243,13 @@ def _verification_rows(ver: dict) -> list[Row]:
         needed = points_needed(entry["sizes"], against="against_exact")
         from_n = next((n for n in sorted(design_error) if all(abs(design_error[m]) < 0.01 for m in design_error
                                                             if m >= n)), None)
-        rows.append(Row("3.1", f"PDEM points for < 1 % on mean and std ({what})", 400, float(needed or np.nan), "points",
+        estimated = needed is None and from_n is not None
+        rows.append(Row("3.1", f"PDEM points for < 1 % on mean and std ({what})", 400,
+                        float(needed or from_n or np.nan), "points",
                         note="against the exact reference; n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"]))
-                        + (f"; the design's std of z is within 1 % from n = {from_n}" if from_n else ""),
+                        + (f"; none of them, so ours is the design's estimate: its std of z is within 1 % from n = "
+                           f"{from_n} (not simulated)" if estimated else
+                           f"; the design's std of z is within 1 % from n = {from_n}" if from_n else ""),
                         explanation="The paper used 400 points and does not say how many were needed"
                         + ("" if needed else f"; at n = {largest} the std is {100 * exact['std_deviation']:.2f} % off, "
                            f"the point set's own error ({_pct(100 * design_error[largest], 2)}), so about "
@@ -1466,17 +1474,26 @@ def _case_section(study: Study, case: dict, figures: Path, img) -> list[str]:
             at = row["at_peak"]
             rows.append([f"`{requested}`", str(size), f"{at['lower'] * factor:.4g}", f"{at['mean'] * factor:.4g}",
                          f"{at['upper'] * factor:.4g}",
-                         f"{row['change_from_previous'] * 100:.2f}" if "change_from_previous" in row else "–"])
-    lines += _table(["response", "n", "lower at the peak", "mean", "upper", "max change of the bounds [%]"], rows)
+                         f"{row['change_from_previous'] * 100:.2f}" if "change_from_previous" in row else "–",
+                         f"{row['change_at_peak'] * 100:.2f}" if "change_at_peak" in row else "–"])
+    lines += _table(["response", "n", "lower at the peak", "mean", "upper",
+                     "max change of the bounds in the window [% of the widest interval]",
+                     f"change of the bounds at the n = {n} peak [% of the spread there]"], rows)
     tail = 0.5 * (1 - p)
     changes = {r: e["sizes"][n].get("change_from_previous") for r, e in case["responses"].items()}
     changes = {r: c for r, c in changes.items() if c is not None}
     previous = max((m for m in CASE_SIZES if m < n), default=None)
     if changes and previous is not None:
         worst = max(changes, key=changes.get)
+        paper_kinds = [r for r in case["responses"] if any(find_response([r], kind) for kind in PAPER_CASE)]
+        at_peak = {r: case["responses"][r]["sizes"][n]["change_at_peak"] for r in paper_kinds}
+        worst_peak = max(at_peak, key=at_peak.get) if at_peak else None
         lines += [f"From n = {previous} to n = {n} the bounds move by at most {100 * changes[worst]:.2f} % of the widest "
-                  f"interval (`{worst}`), the median over the {len(changes)} responses "
-                  f"{100 * float(np.median(list(changes.values()))):.2f} %. With equal probabilities 1/n, Eq. 31's "
+                  f"interval anywhere in the window (`{worst}`), the median over the {len(changes)} responses "
+                  f"{100 * float(np.median(list(changes.values()))):.2f} %"
+                  + (f"; at the peaks the paper reports (car body and rail), by at most "
+                     f"{100 * at_peak[worst_peak]:.1f} % of the spread there (`{worst_peak}`)" if worst_peak else "")
+                  + ". With equal probabilities 1/n, Eq. 31's "
                   f"{100 * tail:.2f} % quantile lies inside the outermost point's density packet until "
                   f"1/n < {tail:.4f}, i.e. n < {1 / tail:.0f}: below that the bounds are the smallest and largest "
                   "of the n responses (spread by the GDEE's diffusion) and widen as n grows, so part of the change "
@@ -1629,6 +1646,11 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
                                f"samples ours would be {low:.3g}–{high:.3g} {row.unit}, which "
                                + ("contains the paper's value" if inside else "does not reach the paper's value")
                                + " (§5" + ("" if inside else "; §7") + ")")
+        elif ("rail.z" in key and key.endswith("-inner") and rail_mag is not None
+              and rail_mag.verdict() == "within the reconstruction" and "case-displacement:rail.z-down_percent" in by_key):
+            down = by_key["case-displacement:rail.z-down_percent"]
+            row.explanation = (f"|mean| is within the reconstruction; our interval reaches {down.ours:.1f} % below it "
+                               f"against the paper's {down.paper:.1f} % (that row), a wider lower side")
         elif "rail.z" in key and key.rsplit("-", 1)[1] in ("magnitude", "outer", "inner"):
             parts = []
             if smooth is not None:
@@ -1664,11 +1686,14 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
                                    f"the paper's own §3.2 calls it hardly affected, which its {acc_paper} do not "
                                    "match (§7)")
         elif "displacement:car1.body" in key:
-            ratio = by_key.get("spread-ratio")
-            if ratio is not None and np.isfinite(ratio.ours):
-                row.explanation = (f"the car body moves with the track's deflection: its spread is {ratio.ours:.2f} of "
-                                   f"the rail's (paper {ratio.paper:.2f}), so it is as much smaller than the paper's as "
-                                   "our rail spread is (the rail rows)")
+            ratio, mag = by_key.get("spread-ratio"), by_key.get("case-displacement:car1.body.z-magnitude")
+            if ratio is not None and mag is not None and np.isfinite(ratio.ours):
+                side = "above" if key.endswith("up_percent") else "below"
+                row.explanation = (f"a percentage of a |mean| {_pct(_rel(mag.ours, mag.paper), 0)} from the paper's (the "
+                                   f"sample, §5): in mm our interval reaches {row.ours / 100 * mag.ours:.2f} mm {side} "
+                                   f"the mean against the paper's {row.paper / 100 * mag.paper:.2f} mm; the car body "
+                                   f"takes up {ratio.ours:.2f} of the rail's spread (paper {ratio.paper:.2f}), a share set "
+                                   "by the vehicle's suspension (Table A-1, reconstructed)")
     if rail_mag is not None and rail_mag.verdict() not in ("within the reconstruction",):
         text = (f"**The rail displacement at the pad in the case study (paper {rail_mag.paper:.3g} mm at the peak of the "
                 f"mean; ours {rail_mag.ours:.3g} mm).** ")
@@ -1689,6 +1714,21 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
                      f"of its Δ for k_s at S1 (+{PAPER_KS_DELTA[1]:.0f} %); ours {rail_up.ours:.1f} %, "
                      f"{rail_up.ours / ks[0]:.2f} of our Δ (+{ks[0]:.1f} %)")
         items.append(text + ".")
+    acc_mag = by_key.get("case-acceleration:car1.body.z-magnitude")
+    if acc_mag is not None and acc_mag.verdict() == "outside" and acc_mag.samples:
+        high = max(acc_mag.samples.values())
+        best = max(acc_mag.readings.items(), key=lambda kv: kv[1]) if acc_mag.readings else None
+        items.append(
+            f"**The car body acceleration at its peak (paper {acc_mag.paper:.2g} m/s²; ours {acc_mag.ours:.3g} m/s²).** "
+            f"Over the {len(acc_mag.samples)} other irregularity samples our peak at the means would reach at most "
+            f"{high:.3g} m/s²" + (f", and the {best[0]} reading gives {best[1]:.3g} m/s²" if best else "")
+            + f"; even both together ({acc_mag.ours * (high / acc_mag.ours) * ((best[1] / acc_mag.ours) if best else 1):.3g}"
+            " m/s² if their effects multiplied) "
+            + ("stay below" if high * ((best[1] / acc_mag.ours) if best else 1) < acc_mag.paper else "reach")
+            + " the paper's value. Neither the reconstruction nor the sample accounts for it; what is left is what we "
+            "cannot test: the paper's vehicle (Table A-1) and its sample, and what its 3D model adds at the car body's "
+            "centre (our vertical model has bounce and pitch only). The order of magnitude agrees, which is as much as "
+            "one unpublished sample lets one expect of the car body.")
     body_acc = by_key.get("case-acceleration:car1.body.z-up_percent")
     largest = largest_delta("acceleration:car1.body.z")
     if body_acc is not None and largest is not None and largest[0] < 10:
