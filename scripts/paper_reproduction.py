@@ -754,8 +754,9 @@ def figure_bounds_convergence(case: dict, time: np.ndarray, folder: Path) -> str
         factor, unit = _scale(requested)
         sizes = sorted(entry["sizes"])
         largest = entry["sizes"][sizes[-1]]["stats"]
-        k = int(np.searchsorted(time, entry["stored"]["time"]))
-        keep = slice(max(0, k - 60), k + 60)
+        # the car body moves slowly (~1 Hz), the track over a wheel's passage (~30 ms)
+        half_width = 0.3 if requested.split(":")[1].startswith("car") else 0.03
+        keep = (time >= entry["stored"]["time"] - half_width) & (time <= entry["stored"]["time"] + half_width)
         t0, t1 = entry["window"]
         inside = (time >= t0) & (time <= t1)
         width = np.max((largest["upper"] - largest["lower"])[inside])
@@ -765,11 +766,12 @@ def figure_bounds_convergence(case: dict, time: np.ndarray, folder: Path) -> str
             near.plot(time[keep], stats["lower"][keep] * factor, color=f"C{i}", lw=0.9)
             if n != sizes[-1]:
                 gap = np.maximum(np.abs(stats["upper"] - largest["upper"]), np.abs(stats["lower"] - largest["lower"]))
-                change.plot(time[inside], 100 * gap[inside] / width, color=f"C{i}", lw=0.6,
+                change.plot(*_envelope(time[inside], 100 * gap[inside] / width, 0.02), color=f"C{i}", lw=0.8,
                             label=f"n = {n} against n = {sizes[-1]}")
         near.plot(time[keep], largest["mean"][keep] * factor, "k:", lw=0.8, label="mean")
         near.set(xlabel="time [s]", ylabel=_label(requested), title=f"99.74 % bounds near the peak: {requested}")
-        change.set(xlabel="time [s]", ylabel="bound change [% of widest interval]", yscale="log", ylim=(1e-2, 100))
+        change.set(xlabel="time [s]", ylabel="bound change [% of widest interval]", yscale="log", ylim=(1e-2, 100),
+                   title="largest change of either bound over 20 ms")
         near.legend(fontsize=7, ncols=2)
         if len(sizes) > 1:
             change.legend(fontsize=7)
