@@ -1788,7 +1788,8 @@ def _alternatives_section(stores: Stores, context: dict) -> list[str]:
              "the same over the other samples of §5 (the car body and rail peaks scale with the deterministic peak "
              "at the means). Verdict: *within the reconstruction* when |paper − ours| is at most the largest change "
              "under the readings; *within the sample spread* when it is at most the largest change under the "
-             "readings or the samples; *outside* otherwise. Every verdict but the first has an explanation.", ""]
+             "readings or the samples; *outside* otherwise; for a bound the paper gives (\"< 1 %\"), *meets it* or *exceeds "
+             "it*. Each *within the sample spread*, *outside* and *exceeds it* has an explanation.", ""]
     for key, (text, _) in ALTERNATIVES.items():
         studies = stores.alternatives[key]
         ran = [s.study_id for s in studies.values() if s is not None]
