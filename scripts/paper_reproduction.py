@@ -1451,18 +1451,26 @@ def _case_section(study: Study, case: dict, figures: Path, img) -> list[str]:
              *[img(service_plot(study, f"pdf-contour-{k}", figures, prefix[r]), r) + "\n"
                for k, r in enumerate(responses)]]
     rows = []
+    edges = 0
     for requested, entry in case["responses"].items():
         factor, unit = _scale(requested)
         at = entry["stored"]
         paper = next((v for kind, v in PAPER_CASE.items() if find_response([requested], kind)), None)
         paper_text = "" if paper is None else \
             f"{paper[0] * factor:.3g} / {paper[1] * factor:.3g} / {paper[2] * factor:.3g}"
-        rows.append([f"`{requested}`", f"{at['time']:.3f}", f"{at['lower'] * factor:.4g}",
+        dt = float(study.time("pdem")[1] - study.time("pdem")[0])
+        at_edge = min(abs(at["time"] - w) for w in entry["window"]) <= 1.5 * dt
+        edges += at_edge
+        rows.append([f"`{requested}`", f"{at['time']:.3f}" + (" †" if at_edge else ""), f"{at['lower'] * factor:.4g}",
                      f"{at['mean'] * factor:.4g}", f"{at['upper'] * factor:.4g}", f"{at['spread'] * factor:.3g}",
                      f"+{at['up_percent']:.1f} / −{at['down_percent']:.1f}", paper_text])
     lines += ["Values at the peak of \\|mean\\| (mm or m/s²; the paper's lower / mean / upper beside them):", ""]
     lines += _table(["response", "time [s]", "lower", "mean", "upper", "upper − lower",
                      "bound vs mean: + / − [%]", "paper: lower / mean / upper"], rows)
+    if edges:
+        lines += ["† The largest \\|mean\\| in the window lies at its end: the response still grows after the window "
+                  "(for the car body: after car 1's last wheel has left the random zone), so this is the value at the "
+                  "window's end, not a turning point; the paper's \"local peak\" may be a later one.", ""]
     smaller = ", ".join(str(m) for m in CASE_SIZES if m < n)
     lines += [f"**How many points.** The paper gives no n. Its GP set is nested, so the first {smaller} "
               f"of the {n} stored points are the smaller GP sets; the table gives the bounds at the peak for each "
