@@ -189,6 +189,7 @@ class Study:
     spec: StudySpec
     attrs: dict[str, Any]
     _layout: Any = field(default=None, repr=False)
+    _status: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @classmethod
     def open(cls, store_dir: Path, study_id: str) -> Study:
@@ -201,11 +202,17 @@ class Study:
         """Whether the run finished (every point and every analysis stage)."""
         return self.attrs.get("status") == "completed"
 
+    def point_status(self, group: str) -> np.ndarray:
+        """Status of the group's points, read once: every number of a running study is of one snapshot."""
+        if group not in self._status:
+            self._status[group] = store.point_status(self.path, group)
+        return self._status[group]
+
     def progress(self) -> dict[str, tuple[int, int]]:
         """Completed and total simulations of each point group (``points``, ``mcs_points``)."""
         out = {}
         for group in ("points", "mcs_points"):
-            status = store.point_status(self.path, group)
+            status = self.point_status(group)
             if status.size:
                 out[group] = (int((status == store.STATUS_OK).sum()), int(status.size))
         return out
@@ -257,7 +264,7 @@ class Study:
         seconds = []
         for group in ("points", "mcs_points"):
             if store.has_array(self.path, group, "wall_seconds"):
-                done = store.point_status(self.path, group) == store.STATUS_OK
+                done = self.point_status(group) == store.STATUS_OK
                 seconds.append(self.array(group, "wall_seconds")[done])
         if seconds:
             values = np.concatenate(seconds)
@@ -328,7 +335,7 @@ def mcs_of_completed_samples(study: Study, requested: str) -> SimpleNamespace:
     """
     from tbtss_core.probability import mcs_statistics
 
-    ok = store.point_status(study.path, "mcs_points") == store.STATUS_OK
+    ok = study.point_status("mcs_points") == store.STATUS_OK
     samples = study.history(requested, slice(None), group="mcs_points")[ok]
     spec = study.spec
     result = mcs_statistics(samples, time=study.layout.display_time, p_target=spec.pdem.p_target,
@@ -339,7 +346,7 @@ def mcs_of_completed_samples(study: Study, requested: str) -> SimpleNamespace:
 
 
 def quadrature_reference(study: Study, requested: str, n_nodes: int = 80, every: int = 1,
-                         tail_points: int = 10) -> SimpleNamespace:
+                         tail_points: int = 10, trim: int = 0) -> SimpleNamespace:
     """Mean and std of a one-parameter study by Gauss–Hermite quadrature, free of Monte Carlo's noise.
 
     Every completed simulation (the design's points and the Monte Carlo samples) is a history at one
@@ -348,7 +355,8 @@ def quadrature_reference(study: Study, requested: str, n_nodes: int = 80, every:
     At each time the response is interpolated linearly in z at the ``n_nodes`` probabilists'
     Gauss–Hermite nodes, and extended beyond the outermost simulations by a least-squares line through
     the ``tail_points`` outermost ones; ``every`` > 1 uses every so-many simulation only (to measure
-    the interpolation error by halving the data).
+    the interpolation error by halving the data), ``trim`` > 0 drops that many outermost simulations on
+    each side (to measure the error of the straight-line tails, conservatively).
 
     Returns ``time``, ``mean``, ``std`` (display rate), ``n`` (simulations used) and ``z_range``.
     """
@@ -360,13 +368,14 @@ def quadrature_reference(study: Study, requested: str, n_nodes: int = 80, every:
     marginal = rp.type_spec(rp.random[0]).marginal()
     thetas, histories = [], []
     for group in ("points", "mcs_points"):
-        ok = store.point_status(study.path, group) == store.STATUS_OK
+        ok = study.point_status(group) == store.STATUS_OK
         if ok.any():
             thetas.append(study.array(group, "theta")[ok, 0])
             histories.append(study.history(requested, slice(None), group=group)[ok].astype(float))
     z = stats.norm.ppf(marginal.cdf(np.concatenate(thetas)))
     values = np.concatenate(histories)
-    order = np.argsort(z, kind="stable")[::every]
+    order = np.argsort(z, kind="stable")
+    order = order[trim:order.size - trim][::every]
     z, values = z[order], values[order]
     keep = np.concatenate([[True], np.diff(z) > 0])
     z, values = z[keep], values[keep]
@@ -460,10 +469,12 @@ def verification_figures(study: Study) -> dict[str, Any]:
         # convergence in n without Monte Carlo's noise: each n against the largest, normalised as the
         # comparison with MCS is (largest |value| of the reference over the window)
         exact = quadrature_reference(study, requested)
-        # the reference's own error: half the simulations, and half the nodes
-        exact_error = {name: max(_relative_max_deviation(other, exact, window)[f"{name}_deviation"]
-                                 for other in (quadrature_reference(study, requested, every=2),
-                                               quadrature_reference(study, requested, n_nodes=40)))
+        # the reference's own error: half the simulations, half the nodes, and tails extrapolated from
+        # further in (the 0.5 % outermost simulations on each side dropped)
+        trim = exact.n // 200
+        others = (quadrature_reference(study, requested, every=2), quadrature_reference(study, requested, n_nodes=40),
+                  quadrature_reference(study, requested, trim=trim))
+        exact_error = {name: max(_relative_max_deviation(other, exact, window)[f"{name}_deviation"] for other in others)
                        for name in ("mean", "std")}
         entry.update(exact=exact, exact_error=exact_error,
                      mcs_against_exact=_relative_max_deviation(mcs, exact, window))
@@ -1154,7 +1165,8 @@ def _verification_section(study: Study, ver: dict, figures: Path, img) -> list[s
              "it gives the exact mean and std to within "
              + ", ".join(f"{100 * e['exact_error']['mean']:.1g} % (mean) and {100 * e['exact_error']['std']:.1g} % "
                          f"(std) for `{r}`" for r, e in ver["responses"].items())
-             + " (the largest change with half the simulations or half the nodes). Deviations from it are normalised "
+             + " (the largest change with half the simulations, half the nodes, or the tails drawn from the 99 % "
+             "innermost simulations). Deviations from it are normalised "
              "by its own largest |value| in the window.", "",
              img(figure_pdem_mcs(ver, figures), "PDEM against MCS, mean and std"), ""]
     if study.complete:
