@@ -1213,11 +1213,21 @@ def _verification_section(study: Study, ver: dict, figures: Path, img) -> list[s
                      for row in entry["sizes"].values())
     voronoi = max(entry["voronoi"]["against_exact"]["std_deviation"] for entry in ver["responses"].values())
     listed = ", ".join(str(n) for n in sorted(design_error) if n >= (from_n or math.inf))
+    # how closely the std's deviation follows the point set's own std error, n by n (worst response)
+    ratio = {n: max(entry["sizes"][n]["against_exact"]["std_deviation"] for entry in ver["responses"].values())
+             / abs(design_error[n]) for n in first["sizes"] if design_error[n]}
+    follow = [n for n, r in ratio.items() if 0.7 <= r <= 1.5]
+    off = [n for n in ratio if n not in follow]
     lines += ["", "**Where the std's error comes from.** At n = "
               f"{n_design} PDEM's std differs from the plain equal-weight std of its {n_design} histories by at most "
-              f"{100 * gdee:.2g} % (the GDEE's own diffusion), and the response is nearly linear in k_pc, so the std's "
-              "error is that of the point set: the last column is the std of the standard-normal variable over the "
-              "first n points of the design, minus 1 (from the design alone, so also for n the study did not run). It "
+              f"{100 * gdee:.2g} % (the GDEE's own diffusion), so the std's error is mostly that of the point set. The "
+              "last column is the std of the standard-normal variable over the first n points of the design, minus 1 "
+              "(from the design alone, so also for n the study did not run); for a response linear in k_pc it would "
+              "be the std's error. The deviation from the exact std is within a factor 0.7–1.5 of it at n = "
+              + (", ".join(map(str, follow)) or "none")
+              + ("" if not off else "; at n = " + ", ".join(f"{n} ({100 * ratio[n] * abs(design_error[n]):.2f} % "
+                                                            f"against {_pct(100 * design_error[n], 2)})" for n in off)
+                 + " it is not: the response is not exactly linear in k_pc") + ". The column "
               f"is {_pct(100 * design_error[n_design], 2)} at n = {n_design}"
               + (f", and below 1 % in magnitude for every listed n ≥ {from_n} ({listed})" if from_n else "") + ". "
               "So with this design and equal probabilities the std needs about "
