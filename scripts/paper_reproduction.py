@@ -1259,7 +1259,9 @@ def _verification_rows(ver: dict) -> list[Row]:
                 explanation = (f"against MCS {'within' if deviation <= 2 * se else 'beyond'} 2 standard errors "
                                f"({2 * se:.2f} %); against the exact reference {to_exact:.2f} %"
                                + (f", the {largest}-point design's own std error ({_pct(100 * design_error[largest], 2)}"
-                                  " for z, §2)" if name == "std" else "") + "")
+                                  " for z, §2)" if name == "std" else "")
+                               + f"; Monte Carlo itself is {100 * entry['mcs_against_exact'][f'{name}_deviation']:.2f} % "
+                               "from the exact reference")
             rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0, deviation, "%",
                             note=f"MCS: {n_mcs} samples" + (" (run incomplete)" if ver["partial"] else "")
                             + f", s.e. {se:.2f} %; PDEM − exact: {to_exact:.3f} %", limit=True,
