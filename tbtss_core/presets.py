@@ -31,6 +31,28 @@ VEHICLE_PRESETS = MappingProxyType(
                 "wheelbase_half": 1.25,  # §2.5 lt (half the 2.5 m wheelbase)
                 "car_length": 24.775,  # §2.5: car n+1's first axle is 24.775 m behind car n's
                 "wheel_radius": 0.46,  # §2.5 R0 (920 mm, CRH3)
+                # ---- 3D model only (the vertical model does not read these) ----
+                "body_roll_inertia": 1.15e5,  # §2.5 Icx (M), from §2.2
+                "body_yaw_inertia": 1.958e6,  # §2.5 Icz ≈ Icy [Prop]
+                "bogie_roll_inertia": 3_200.0,  # §2.5 Itx (M), from §2.2
+                "bogie_yaw_inertia": 3_100.0,  # §2.5 Itz, from §2.3
+                "wheelset_roll_inertia": 1_000.0,  # §2.5 Iwx [Prop]
+                "wheelset_yaw_inertia": 1_000.0,  # §2.5 Iwz ≈ Iwx [Prop]
+                "primary_lateral_stiffness": 7.4e6,  # §2.5 Kpy per axle box, from §2.3
+                "primary_longitudinal_stiffness": 11.68e6,  # §2.5 Kpx per axle box, from §2.3
+                "primary_lateral_damping": 0.0,  # §2.5 Cpy, from §2.2
+                "primary_longitudinal_damping": 0.0,  # §2.5 Cpx, from §2.2
+                "secondary_lateral_stiffness": 1.79e5,  # §2.5 Ksy per air spring, from §2.3
+                "secondary_longitudinal_stiffness": 1.79e5,  # §2.5 Ksx = Ksy, from §2.3
+                "secondary_lateral_damping": 3.0e4,  # §2.5 Csy per bogie side (one damper), from §2.2
+                "anti_yaw_damping": 3.0e5,  # per damper, one each side of a bogie: docs/model.md §13
+                "primary_half_span": 1.0,  # §2.5 b1
+                "secondary_half_span": 0.95,  # §2.5 b2, from §2.2
+                "anti_yaw_half_span": 1.35,  # half the anti-yaw damper arm, docs/model.md §13
+                "contact_half_span": 0.7465,  # §2.5 b0, half the rolling-circle span
+                "body_cg_above_secondary": 0.8,  # §2.5 H_cb (M), from §2.2
+                "secondary_above_bogie_cg": 0.3,  # §2.5 H_bt (M), from §2.2
+                "bogie_cg_above_axle": -0.05,  # §2.5 H_tw (M), from §2.2 (the bogie CG is below the axle)
             }
         ),
         "crh3-trailer": MappingProxyType(
@@ -48,6 +70,28 @@ VEHICLE_PRESETS = MappingProxyType(
                 "wheelbase_half": 1.25,  # §2.5 lt
                 "car_length": 24.775,  # §2.5
                 "wheel_radius": 0.46,  # §2.5 R0
+                # ---- 3D model only (the vertical model does not read these) ----
+                "body_roll_inertia": 1.0e5,  # §2.5 Icx (T), from §2.2
+                "body_yaw_inertia": 1.688e6,  # §2.5 Icz ≈ Icy [Prop]
+                "bogie_roll_inertia": 2_400.0,  # §2.5 Itx (T), from §2.2
+                "bogie_yaw_inertia": 3_100.0,  # §2.5 Itz, from §2.3
+                "wheelset_roll_inertia": 1_000.0,  # §2.5 Iwx [Prop]
+                "wheelset_yaw_inertia": 1_000.0,  # §2.5 Iwz ≈ Iwx [Prop]
+                "primary_lateral_stiffness": 7.4e6,  # §2.5 Kpy per axle box, from §2.3
+                "primary_longitudinal_stiffness": 11.68e6,  # §2.5 Kpx per axle box, from §2.3
+                "primary_lateral_damping": 0.0,  # §2.5 Cpy, from §2.2
+                "primary_longitudinal_damping": 0.0,  # §2.5 Cpx, from §2.2
+                "secondary_lateral_stiffness": 1.79e5,  # §2.5 Ksy per air spring, from §2.3
+                "secondary_longitudinal_stiffness": 1.79e5,  # §2.5 Ksx = Ksy, from §2.3
+                "secondary_lateral_damping": 3.0e4,  # §2.5 Csy per bogie side (one damper), from §2.2
+                "anti_yaw_damping": 3.0e5,  # per damper, one each side of a bogie: docs/model.md §13
+                "primary_half_span": 1.0,  # §2.5 b1
+                "secondary_half_span": 0.95,  # §2.5 b2, from §2.2
+                "anti_yaw_half_span": 1.35,  # half the anti-yaw damper arm, docs/model.md §13
+                "contact_half_span": 0.7465,  # §2.5 b0, half the rolling-circle span
+                "body_cg_above_secondary": 0.8,  # §2.5 H_cb (M), from §2.2
+                "secondary_above_bogie_cg": 0.2,  # §2.5 H_bt (T), from §2.2
+                "bogie_cg_above_axle": 0.1,  # §2.5 H_tw (T), from §2.2
             }
         ),
     }
@@ -91,6 +135,40 @@ TRACK_DEFAULTS = MappingProxyType(
         # constant loss-ratio rule of §1.7 (c/k = 0.4 ms), see docs/model.md
         "foundation_stiffness": 5.0e9,
         "foundation_damping": 2.0e6,
+        # ---- 3D model only (docs/model.md §13 states which are proposals) ----
+        # rail, CHN60, §1.1: lateral bending, St Venant torsion, polar mass moment ρ·I0 (ρ = 7850 kg/m³)
+        "rail_lateral_second_moment": 5.24e-6,
+        "rail_torsion_stiffness": 1.9587e5,
+        "rail_polar_mass_moment": 7850.0 * 3.741e-5,
+        # rail section heights above/below the torsion axis (taken at the centroid) and foot width [Prop]
+        "rail_head_above_axis": 0.095,
+        "rail_foot_below_axis": 0.081,
+        "rail_foot_width": 0.150,
+        # rail axes at ±(gauge 1.435 m + head width 0.070 m)/2 [C]
+        "rail_seat_half_distance": 0.7525,
+        # fastener lateral stiffness and damping per rail seat, §1.2 / §1.8
+        "pad_lateral_stiffness": 1.5e7,
+        "pad_lateral_damping": 5.0e4,
+        # sleeper roll inertia Ms·L²/12, L = 2.6 m (type III), §1.3 [M]; rail seat and bottom heights [Prop]
+        "sleeper_roll_inertia": 340.0 * 2.6**2 / 12,
+        "sleeper_top_above_cg": 0.115,
+        "sleeper_bottom_below_cg": 0.115,
+        # lateral (and longitudinal) springs and dampers of the ballast, subgrade and foundation
+        # layers = this ratio × their vertical values: G/E = 0.4 (ν = 0.25), §1.8 [Prop]
+        "lateral_stiffness_ratio": 0.4,
+    }
+)
+
+#: Wheel–rail contact values of the 3D model (parameters.md §3; docs/model.md §13).
+CONTACT_3D_DEFAULTS = MappingProxyType(
+    {
+        "conicity": 0.15,  # effective conicity λe, LMA at small y, §3.2 [M]
+        "contact_angle": 0.05,  # contact angle δ0 in the centred position, rad [Prop]
+        "contact_angle_parameter": 5.0,  # ε of δL − δR = 2εy/b0 [Prop]: circular arcs R_w = 0.45, R_r = 0.30 m
+        "rail_crown_radius": 0.30,  # CHN60 head, §3.2 example
+        "youngs_modulus": 2.1e11,  # wheel and rail steel, §3.2 example
+        "poisson_ratio": 0.3,  # §3.2 example
+        "friction_coefficient": 0.3,  # μ of the Shen–Hedrick–Elkins saturation, §3.2 (0.25–0.3)
     }
 )
 

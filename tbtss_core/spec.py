@@ -13,15 +13,56 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, field_validator, model_validator
 
-from tbtss_core.model.irregularity import IrregularitySpec
+from tbtss_core.model.irregularity import COMPONENTS, Component, IrregularitySpec
 from tbtss_core.model.vehicle import wheel_span
-from tbtss_core.presets import FORMATION_LETTERS, TRACK_DEFAULTS, VEHICLE_PRESETS
+from tbtss_core.presets import CONTACT_3D_DEFAULTS, FORMATION_LETTERS, TRACK_DEFAULTS, VEHICLE_PRESETS
 
 _STRICT = ConfigDict(extra="forbid")
 
+_NUMBER = r"([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)"
 #: Recorded-DOF request syntax: vehicle DOFs and track DOFs at a position x (m, from the zone start).
 VEHICLE_DOF_PATTERN = re.compile(r"^car(\d+)\.(body|bogie[12]|wheelset[1-4])\.(z|pitch)$")
-TRACK_DOF_PATTERN = re.compile(r"^(rail|sleeper|ballast|subgrade)\.z@x=([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)$")
+TRACK_DOF_PATTERN = re.compile(r"^(rail|sleeper|ballast|subgrade)\.z@x=" + _NUMBER + "$")
+#: The 3D model's names: every body DOF (x, y, z, roll rx, pitch, yaw rz; wheelsets have no pitch),
+#: both rails (z, y, roll rx), the sleeper (z, y, rx) and the blocks under each rail seat (z, y).
+VEHICLE_DOF_PATTERN_3D = re.compile(r"^car(\d+)\.(body|bogie[12]|wheelset[1-4])\.(x|y|z|rx|pitch|rz)$")
+TRACK_DOF_PATTERN_3D = re.compile(r"^(rail|sleeper|ballast|subgrade)(?:\.(left|right))?\.(x|y|z|rx)@x=" + _NUMBER + "$")
+
+
+def check_dof_name(name: str, model: str) -> str | None:
+    """Why ``name`` is not a recorded-DOF name of ``model`` ('vertical' or '3d'), or None if it is."""
+    if model == "vertical":
+        if VEHICLE_DOF_PATTERN.match(name) or TRACK_DOF_PATTERN.match(name):
+            return None
+        if VEHICLE_DOF_PATTERN_3D.match(name) or TRACK_DOF_PATTERN_3D.match(name):
+            return f"{name!r} is a DOF of the 3D model; set model: '3d' (the vertical model has z and pitch only)"
+        return f"{name!r} is not a DOF name such as 'car1.body.z' or 'rail.z@x=37.5'"
+    match = VEHICLE_DOF_PATTERN_3D.match(name)
+    if match:
+        if match.group(2).startswith("wheelset") and match.group(3) == "pitch":
+            return f"{name!r}: a wheelset has no pitch (spin) DOF in the 3D model (x, y, z, rx, rz)"
+        return None
+    match = TRACK_DOF_PATTERN_3D.match(name)
+    if not match:
+        return (f"{name!r} is not a 3D DOF name such as 'car1.body.y', 'rail.left.z@x=37.5', 'sleeper.rx@x=37.5' "
+                "or 'ballast.right.y@x=37.5'")
+    kind, side, direction = match.group(1), match.group(2), match.group(3)
+    if kind == "sleeper":
+        if side is not None:
+            return f"{name!r}: the sleeper is one rigid body; name it 'sleeper.{direction}@x=…' (no side)"
+        if direction == "x":
+            return f"{name!r}: the sleeper moves in z, y and roll (rx) only"
+        return None
+    if side is None:
+        return f"{name!r}: name the side in the 3D model, e.g. '{kind}.left.{direction}@x={match.group(4)}'"
+    if kind == "rail" and direction == "x":
+        return f"{name!r}: the rails bend vertically and laterally and twist (z, y, rx); they have no x DOF"
+    if kind != "rail" and direction == "rx":
+        return f"{name!r}: the {kind} blocks translate only (no rotation)"
+    if kind != "rail" and direction == "x":
+        return (f"{name!r}: the blocks' longitudinal motion is not integrated: nothing in the model loads the "
+                "track longitudinally, so it stays exactly zero (docs/model.md §13)")
+    return None
 FORMATION_PATTERN = re.compile(r"^(?:\d*[MT])+$")
 
 
@@ -45,6 +86,38 @@ class CarSpec(BaseModel):
     car_length: PositiveFloat | None = Field(
         None, description="Distance from this car's first axle to the next car's first axle, m.")
     wheel_radius: PositiveFloat | None = Field(None, description="Wheel rolling radius, m (sets the Hertz constant).")
+    # ---- 3D model only ----
+    body_roll_inertia: PositiveFloat | None = Field(None, description="3D: car body roll inertia, kg·m².")
+    body_yaw_inertia: PositiveFloat | None = Field(None, description="3D: car body yaw inertia, kg·m².")
+    bogie_roll_inertia: PositiveFloat | None = Field(None, description="3D: bogie roll inertia, kg·m².")
+    bogie_yaw_inertia: PositiveFloat | None = Field(None, description="3D: bogie yaw inertia, kg·m².")
+    wheelset_roll_inertia: PositiveFloat | None = Field(None, description="3D: wheelset roll inertia, kg·m².")
+    wheelset_yaw_inertia: PositiveFloat | None = Field(None, description="3D: wheelset yaw inertia, kg·m².")
+    primary_lateral_stiffness: PositiveFloat | None = Field(None, description="3D: primary lateral stiffness per axle box, N/m.")
+    primary_longitudinal_stiffness: PositiveFloat | None = Field(
+        None, description="3D: primary longitudinal stiffness per axle box, N/m.")
+    primary_lateral_damping: float | None = Field(None, ge=0, description="3D: primary lateral damping per axle box, N·s/m.")
+    primary_longitudinal_damping: float | None = Field(
+        None, ge=0, description="3D: primary longitudinal damping per axle box, N·s/m.")
+    secondary_lateral_stiffness: PositiveFloat | None = Field(
+        None, description="3D: secondary lateral stiffness per air spring, N/m.")
+    secondary_longitudinal_stiffness: PositiveFloat | None = Field(
+        None, description="3D: secondary longitudinal stiffness per air spring, N/m.")
+    secondary_lateral_damping: float | None = Field(
+        None, ge=0, description="3D: secondary lateral damper per bogie side, N·s/m.")
+    anti_yaw_damping: float | None = Field(
+        None, ge=0, description="3D: anti-yaw (longitudinal) damper, one each side of a bogie, N·s/m.")
+    primary_half_span: PositiveFloat | None = Field(None, description="3D: half the lateral span of the axle boxes b1, m.")
+    secondary_half_span: PositiveFloat | None = Field(None, description="3D: half the lateral span of the air springs b2, m.")
+    anti_yaw_half_span: PositiveFloat | None = Field(None, description="3D: half the lateral span of the anti-yaw dampers, m.")
+    contact_half_span: PositiveFloat | None = Field(
+        None, description="3D: half the distance between the wheels' rolling circles b0, m.")
+    body_cg_above_secondary: float | None = Field(
+        None, description="3D: height of the car body CG above the secondary suspension H_cb, m.")
+    secondary_above_bogie_cg: float | None = Field(
+        None, description="3D: height of the secondary suspension above the bogie CG H_bt, m.")
+    bogie_cg_above_axle: float | None = Field(
+        None, description="3D: height of the bogie CG above the axle H_tw, m (negative: below).")
 
     def values(self) -> dict[str, float]:
         """The preset's values with the overrides applied."""
@@ -163,6 +236,36 @@ class TrackSpec(BaseModel):
     subgrade_mass: PositiveFloat = Field(_default("subgrade_mass"), description="Subgrade block mass per sleeper, kg.")
     foundation_stiffness: PositiveFloat = Field(_default("foundation_stiffness"), description="k_g per sleeper, N/m.")
     foundation_damping: float = Field(_default("foundation_damping"), ge=0, description="c_g per sleeper, N·s/m.")
+    # ---- 3D model only (docs/model.md §13) ----
+    rail_lateral_second_moment: PositiveFloat = Field(
+        _default("rail_lateral_second_moment"), description="3D: rail I for lateral bending, m⁴.")
+    rail_torsion_stiffness: PositiveFloat = Field(
+        _default("rail_torsion_stiffness"), description="3D: rail St Venant torsional stiffness GK, N·m²/rad.")
+    rail_polar_mass_moment: PositiveFloat = Field(
+        _default("rail_polar_mass_moment"), description="3D: rail roll inertia per length ρ·I0, kg·m²/m.")
+    rail_head_above_axis: float = Field(
+        _default("rail_head_above_axis"), ge=0, description="3D: height of the rail top above the rail's torsion axis, m.")
+    rail_foot_below_axis: float = Field(
+        _default("rail_foot_below_axis"), ge=0, description="3D: depth of the rail foot below the torsion axis, m.")
+    rail_foot_width: PositiveFloat = Field(
+        _default("rail_foot_width"), description="3D: rail foot width, m (the pad's roll stiffness is k_pc·w²/12).")
+    rail_seat_half_distance: PositiveFloat = Field(
+        _default("rail_seat_half_distance"), description="3D: lateral distance of each rail axis from the track centre, m.")
+    pad_lateral_stiffness: PositiveFloat = Field(
+        _default("pad_lateral_stiffness"), description="3D: fastener lateral stiffness per rail seat at the mean k_pc, "
+        "N/m; it scales with the k_pc field.")
+    pad_lateral_damping: float = Field(
+        _default("pad_lateral_damping"), ge=0, description="3D: fastener lateral damping per rail seat at the mean "
+        "c_pc, N·s/m; it scales with the c_pc field.")
+    sleeper_roll_inertia: PositiveFloat = Field(_default("sleeper_roll_inertia"), description="3D: sleeper roll inertia, kg·m².")
+    sleeper_top_above_cg: float = Field(
+        _default("sleeper_top_above_cg"), ge=0, description="3D: height of the rail seats above the sleeper CG, m.")
+    sleeper_bottom_below_cg: float = Field(
+        _default("sleeper_bottom_below_cg"), ge=0, description="3D: depth of the sleeper bottom below its CG, m.")
+    lateral_stiffness_ratio: PositiveFloat = Field(
+        _default("lateral_stiffness_ratio"), description="3D: lateral/vertical ratio of the stiffness and damping of the "
+        "ballast, subgrade and foundation layers (and of the lateral shear between neighbouring blocks: equal to the "
+        "vertical shear).")
     zone_sections: int = Field(4, ge=1, le=1000, description="Number of random sections N.")
     section_length: PositiveFloat = Field(15.0, description="Length of a random section, m.")
     start_before_zone: float = Field(30.0, ge=0, description="Front wheel's distance before the zone at t = 0, m.")
@@ -232,13 +335,58 @@ class SolverSpec(BaseModel):
         return 0.25 * (1 - alpha_m + alpha_f) ** 2, gamma, alpha_m, alpha_f
 
 
+def _contact(name: str) -> float:
+    return CONTACT_3D_DEFAULTS[name]
+
+
 class ContactSpec(BaseModel):
-    """Hertz normal contact (parameters.md §3.1)."""
+    """Hertz normal contact (parameters.md §3.1); in 3D also the linearised geometry and Kalker creep (§3.2)."""
 
     model_config = _STRICT
 
     tread: Literal["worn", "conical"] = Field("worn", description="Tread for Zhai's G: 'worn' (LM/LMA) or 'conical'.")
     hertz_constant: PositiveFloat | None = Field(None, description="G of p = (δ/G)^{3/2}, m/N^(2/3) (overrides tread).")
+    # ---- 3D model only (docs/model.md §13) ----
+    conicity: float = Field(_contact("conicity"), ge=0, le=1, description="3D: effective conicity λe (rolling radius "
+                            "difference r_L − r_R = 2λe·y).")
+    contact_angle: float = Field(_contact("contact_angle"), ge=0, le=0.5,
+                                 description="3D: contact angle δ0 of a centred wheelset, rad.")
+    contact_angle_parameter: float = Field(
+        _contact("contact_angle_parameter"), ge=0, le=100,
+        description="3D: ε of the contact angle difference δL − δR = 2ε·y/b0 (gravitational stiffness W·ε/b0).")
+    rail_crown_radius: PositiveFloat = Field(_contact("rail_crown_radius"), description="3D: transverse radius of the rail "
+                                             "head, m (contact ellipse).")
+    wheel_transverse_radius: float | None = Field(
+        None, description="3D: transverse radius of the wheel tread at the contact, m, negative for a concave (worn) "
+        "tread; None: a straight (conical) tread. Sets the contact ellipse with the rail crown and rolling radius.")
+    youngs_modulus: PositiveFloat = Field(_contact("youngs_modulus"), description="3D: E of wheel and rail steel, Pa.")
+    poisson_ratio: float = Field(_contact("poisson_ratio"), ge=0, le=0.5, description="3D: ν of wheel and rail steel.")
+    creep_saturation: Literal["none", "shen-hedrick-elkins"] = Field(
+        "none", description="3D: 'none' is Kalker's linear theory (Eq. 2); 'shen-hedrick-elkins' saturates the creep "
+        "forces at μ·N.")
+    friction_coefficient: PositiveFloat = Field(_contact("friction_coefficient"), le=2.0,
+                                                description="3D: wheel–rail friction μ (creep saturation).")
+    irregularity_components: list[Component] = Field(
+        list(COMPONENTS), description="3D: irregularity components that excite the wheels (vertical, alignment, "
+        "cross_level, gauge); the vertical model uses the vertical profile.")
+
+    @field_validator("irregularity_components")
+    @classmethod
+    def _unique_components(cls, value: list[str]) -> list[str]:
+        if len(set(value)) != len(value):
+            raise ValueError("a component is listed twice")
+        return value
+
+    @model_validator(mode="after")
+    def _ellipse(self) -> ContactSpec:
+        if self.wheel_transverse_radius is not None and -self.wheel_transverse_radius <= self.rail_crown_radius \
+                and self.wheel_transverse_radius < 0:
+            raise ValueError("wheel_transverse_radius: a concave tread must be flatter than the rail crown "
+                             f"(|R_w| = {-self.wheel_transverse_radius:g} m ≤ rail_crown_radius = "
+                             f"{self.rail_crown_radius:g} m gives no contact ellipse)")
+        if self.wheel_transverse_radius == 0:
+            raise ValueError("wheel_transverse_radius: give a non-zero radius, or None for a straight tread")
+        return self
 
 
 class OutputSpec(BaseModel):
@@ -261,8 +409,12 @@ class OutputSpec(BaseModel):
         if names is None:
             return None
         for name in names:
-            if not (VEHICLE_DOF_PATTERN.match(name) or TRACK_DOF_PATTERN.match(name)):
-                raise ValueError(f"{name!r} is not a DOF name such as 'car1.body.z' or 'rail.z@x=37.5'")
+            problem_3d = check_dof_name(name, "3d")
+            if check_dof_name(name, "vertical") is not None and problem_3d is not None:
+                if VEHICLE_DOF_PATTERN_3D.match(name) or TRACK_DOF_PATTERN_3D.match(name):
+                    raise ValueError(problem_3d)
+                raise ValueError(f"{name!r} is not a DOF name such as 'car1.body.z', 'rail.z@x=37.5' or (3D) "
+                                 "'rail.left.y@x=37.5'")
         if len(set(names)) != len(names):
             raise ValueError("a DOF is requested twice")
         return names
@@ -273,6 +425,9 @@ class SimulationSpec(BaseModel):
 
     model_config = _STRICT
 
+    model: Literal["vertical", "3d"] = Field(
+        "vertical", description="'vertical': the vertical-plane model (one rail of a symmetric half-track, or both "
+        "lumped); '3d': both rails in vertical and lateral bending and torsion, 38-DOF cars, Kalker creep.")
     train: TrainSpec = Field(..., description="The train (or moving loads).")
     speed_kmh: float = Field(..., gt=0, le=600, description="Constant speed, km/h.")
     track: TrackSpec = Field(default_factory=TrackSpec)
@@ -344,16 +499,31 @@ class SimulationSpec(BaseModel):
                 raise ValueError(f"solver.duration = {solver.duration:g} s is longer than the run the track is laid "
                                  f"out for ({run_time:g} s: until the last wheel is track.end_after_zone past the zone)")
         n_cars = len(self.train.car_list())
+        if self.model == "3d":
+            if self.train.moving_loads is not None:
+                raise ValueError("train.moving_loads: the 3d model runs a train of cars; constant moving loads are a "
+                                 "check of the vertical model")
+            if track.rail_model != "half-track":
+                raise ValueError("track.rail_model: the 3d model has both rails; 'lumped' is a vertical-model option")
+            for name in output.record or []:
+                problem = check_dof_name(name, "3d")
+                if problem:
+                    raise ValueError(f"output.record: {problem}")
+        else:
+            for name in output.record or []:
+                problem = check_dof_name(name, "vertical")
+                if problem:
+                    raise ValueError(f"output.record: {problem}")
         for name in output.record or []:
-            match = VEHICLE_DOF_PATTERN.match(name)
+            match = (VEHICLE_DOF_PATTERN_3D if self.model == "3d" else VEHICLE_DOF_PATTERN).match(name)
             if match:
                 if self.train.moving_loads is not None:
                     raise ValueError(f"output.record: {name!r} asks for a vehicle DOF but the train is moving loads")
                 if int(match.group(1)) < 1 or int(match.group(1)) > n_cars:
                     raise ValueError(f"output.record: {name!r} names a car the train does not have ({n_cars} cars)")
                 continue
-            match = TRACK_DOF_PATTERN.match(name)
-            x = float(match.group(2))
+            match = (TRACK_DOF_PATTERN_3D if self.model == "3d" else TRACK_DOF_PATTERN).match(name)
+            x = float(match.group(match.lastindex))
             if match.group(1) == "subgrade" and not track.subgrade_block:
                 raise ValueError(f"output.record: {name!r} but track.subgrade_block is off")
             if not -self.run_in() <= x <= track.zone_length + self.run_out():

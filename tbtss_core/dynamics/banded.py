@@ -259,3 +259,197 @@ def forward_window(rows, start, dofs, weights, z):
         z3 = z2
         z2 = z1
         z1 = s
+
+
+
+# Width 16 (the 3D track's antisymmetric system with two rail elements per bay): the same
+# register scheme as the width-8 substitutions above, sixteen values deep.
+
+
+@njit(cache=True)
+def forward16(rows, rhs, y, counter):
+    """Solve L̃ y = rhs (unit lower, full length); ``rows`` of 17 columns (bandwidth ≤ 16)."""
+    n = rows.shape[0]
+    head = 16 if n > 16 else n
+    for i in range(head):
+        s = rhs[i]
+        for d in range(i, 0, -1):
+            s -= rows[i, d] * y[i - d]
+        if abs(s) < FLUSH:
+            s = 0.0
+        y[i] = s
+    if n <= 16:
+        return
+    y16 = y[0]
+    y15 = y[1]
+    y14 = y[2]
+    y13 = y[3]
+    y12 = y[4]
+    y11 = y[5]
+    y10 = y[6]
+    y9 = y[7]
+    y8 = y[8]
+    y7 = y[9]
+    y6 = y[10]
+    y5 = y[11]
+    y4 = y[12]
+    y3 = y[13]
+    y2 = y[14]
+    y1 = y[15]
+    for i in range(16, n):
+        r = rows[i]
+        t = ((((r[16] * y16 + r[15] * y15) + (r[14] * y14 + r[13] * y13)) + ((r[12] * y12 + r[11] * y11) + (r[10] * y10 + r[9] * y9))) + (((r[8] * y8 + r[7] * y7) + (r[6] * y6 + r[5] * y5)) + ((r[4] * y4 + r[3] * y3) + r[2] * y2)))
+        s = (rhs[i] - t) - r[1] * y1
+        if abs(s) < FLUSH:
+            s = 0.0
+            counter[0] += 1
+        y[i] = s
+        y16 = y15
+        y15 = y14
+        y14 = y13
+        y13 = y12
+        y12 = y11
+        y11 = y10
+        y10 = y9
+        y9 = y8
+        y8 = y7
+        y7 = y6
+        y6 = y5
+        y5 = y4
+        y4 = y3
+        y3 = y2
+        y2 = y1
+        y1 = s
+
+
+@njit(cache=True)
+def backward16(cols, inv_d, y, x, counter):
+    """Solve L̃ᵀ x = D⁻¹ y (full length); ``cols`` of 17 columns (bandwidth ≤ 16)."""
+    n = cols.shape[0]
+    tail = 16 if n > 16 else n
+    for i in range(n - 1, n - 1 - tail, -1):
+        s = y[i] * inv_d[i]
+        for d in range(n - 1 - i, 0, -1):
+            s -= cols[i, d] * x[i + d]
+        if abs(s) < FLUSH:
+            s = 0.0
+        x[i] = s
+    if n <= 16:
+        return
+    x16 = x[n - 1]
+    x15 = x[n - 2]
+    x14 = x[n - 3]
+    x13 = x[n - 4]
+    x12 = x[n - 5]
+    x11 = x[n - 6]
+    x10 = x[n - 7]
+    x9 = x[n - 8]
+    x8 = x[n - 9]
+    x7 = x[n - 10]
+    x6 = x[n - 11]
+    x5 = x[n - 12]
+    x4 = x[n - 13]
+    x3 = x[n - 14]
+    x2 = x[n - 15]
+    x1 = x[n - 16]
+    for i in range(n - 17, -1, -1):
+        c = cols[i]
+        t = ((((c[16] * x16 + c[15] * x15) + (c[14] * x14 + c[13] * x13)) + ((c[12] * x12 + c[11] * x11) + (c[10] * x10 + c[9] * x9))) + (((c[8] * x8 + c[7] * x7) + (c[6] * x6 + c[5] * x5)) + ((c[4] * x4 + c[3] * x3) + c[2] * x2)))
+        s = (y[i] * inv_d[i] - t) - c[1] * x1
+        if abs(s) < FLUSH:
+            s = 0.0
+            counter[0] += 1
+        x[i] = s
+        x16 = x15
+        x15 = x14
+        x14 = x13
+        x13 = x12
+        x12 = x11
+        x11 = x10
+        x10 = x9
+        x9 = x8
+        x8 = x7
+        x7 = x6
+        x6 = x5
+        x5 = x4
+        x4 = x3
+        x3 = x2
+        x2 = x1
+        x1 = s
+
+
+@njit(cache=True)
+def forward_window16(rows, start, dofs, weights, z):
+    """:func:`forward_window` for ``rows`` of 17 columns (bandwidth ≤ 16)."""
+    n = rows.shape[0]
+    m = z.shape[0]
+    if start + m > n:
+        m = n - start
+    for k in range(z.shape[0]):
+        z[k] = 0.0
+    for q in range(dofs.shape[0]):
+        z[dofs[q] - start] += weights[q]
+    z16 = 0.0
+    z15 = 0.0
+    z14 = 0.0
+    z13 = 0.0
+    z12 = 0.0
+    z11 = 0.0
+    z10 = 0.0
+    z9 = 0.0
+    z8 = 0.0
+    z7 = 0.0
+    z6 = 0.0
+    z5 = 0.0
+    z4 = 0.0
+    z3 = 0.0
+    z2 = 0.0
+    z1 = 0.0
+    for k in range(m):
+        r = rows[start + k]
+        t = ((((r[16] * z16 + r[15] * z15) + (r[14] * z14 + r[13] * z13)) + ((r[12] * z12 + r[11] * z11) + (r[10] * z10 + r[9] * z9))) + (((r[8] * z8 + r[7] * z7) + (r[6] * z6 + r[5] * z5)) + ((r[4] * z4 + r[3] * z3) + r[2] * z2)))
+        s = (z[k] - t) - r[1] * z1
+        z[k] = s
+        z16 = z15
+        z15 = z14
+        z14 = z13
+        z13 = z12
+        z12 = z11
+        z11 = z10
+        z10 = z9
+        z9 = z8
+        z8 = z7
+        z7 = z6
+        z6 = z5
+        z5 = z4
+        z4 = z3
+        z3 = z2
+        z2 = z1
+        z1 = s
+
+
+@njit(cache=True)
+def forward_any(rows, rhs, y, counter):
+    """:func:`forward` or :func:`forward16` by the width of ``rows``."""
+    if rows.shape[1] == 17:
+        forward16(rows, rhs, y, counter)
+    else:
+        forward(rows, rhs, y, counter)
+
+
+@njit(cache=True)
+def backward_any(cols, inv_d, y, x, counter):
+    """:func:`backward` or :func:`backward16` by the width of ``cols``."""
+    if cols.shape[1] == 17:
+        backward16(cols, inv_d, y, x, counter)
+    else:
+        backward(cols, inv_d, y, x, counter)
+
+
+@njit(cache=True)
+def forward_window_any(rows, start, dofs, weights, z):
+    """:func:`forward_window` or :func:`forward_window16` by the width of ``rows``."""
+    if rows.shape[1] == 17:
+        forward_window16(rows, start, dofs, weights, z)
+    else:
+        forward_window(rows, start, dofs, weights, z)

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 RESPONSE_VARIABLES = ("displacement", "velocity", "acceleration")
+#: Per-wheel responses of the 3D model besides ``wheel_rail_force``.
+WHEEL_VARIABLES_3D = ("lateral_force", "derailment_coefficient", "unloading_ratio")
 
 
 class SimulationDiverged(Exception):
@@ -54,12 +56,16 @@ class SimulationResult:
         ``'car1.wheelset1'``… (or ``'load1'``… for moving loads).
     wheel_rail_force : ndarray, shape (nt, n_wheel)
         N, compression positive (per wheel of one rail in the half-track model, per wheelset in
-        the lumped model).
+        the lumped model, per wheel in 3D: the normal force).
     metadata : dict
         Facts about the run (DOF count, steps, wall time, static wheel loads, contact iterations…).
     energy : dict of ndarray, optional
         With ``output.energy``: ``kinetic``, ``strain``, ``hertz``, ``dissipated``,
         ``gravity_work``, ``contact_work`` (J, shape (nt,)).
+    lateral_force : ndarray, shape (nt, n_wheel), optional
+        3D only: the lateral force of each wheel on its rail, N, positive outwards (spreading the
+        gauge: +y on the left rail, −y on the right): the normal force's lateral component minus
+        the lateral creep force.
     """
 
     time: np.ndarray
@@ -71,12 +77,16 @@ class SimulationResult:
     wheel_rail_force: np.ndarray
     metadata: dict = field(default_factory=dict)
     energy: dict | None = None
+    lateral_force: np.ndarray | None = None
 
     def response(self, name: str) -> np.ndarray:
         """History of a response named ``VARIABLE:DOF`` (contract.md).
 
         ``VARIABLE`` is ``displacement``, ``velocity`` or ``acceleration`` of a recorded DOF, or
-        ``wheel_rail_force`` of a wheel (``wheel_rail_force:car1.wheelset1``). A track DOF may be
+        ``wheel_rail_force`` of a wheel (``wheel_rail_force:car1.wheelset1``; in 3D
+        ``car1.wheelset1.left``). In 3D also, per wheel: ``lateral_force`` (N, outwards),
+        ``derailment_coefficient`` Q/P = lateral_force / wheel_rail_force (0 while the wheel is
+        off the rail) and ``unloading_ratio`` ΔP/P = (P_static − P)/P_static. A track DOF may be
         named with the x that was requested (``rail.z@x=37.5``) or with the actual one.
 
         Returns
@@ -86,12 +96,26 @@ class SimulationResult:
         variable, sep, target = name.partition(":")
         if not sep:
             raise KeyError(f"{name!r} is not of the form VARIABLE:DOF")
-        if variable == "wheel_rail_force":
+        if variable == "wheel_rail_force" or variable in WHEEL_VARIABLES_3D:
             if target not in self.wheel_names:
                 raise KeyError(f"no wheel {target!r}; wheels: {', '.join(self.wheel_names)}")
-            return self.wheel_rail_force[:, self.wheel_names.index(target)]
+            k = self.wheel_names.index(target)
+            normal = self.wheel_rail_force[:, k]
+            if variable == "wheel_rail_force":
+                return normal
+            if self.lateral_force is None:
+                raise KeyError(f"{variable!r} is a response of the 3D model (set model: '3d')")
+            if variable == "lateral_force":
+                return self.lateral_force[:, k]
+            if variable == "derailment_coefficient":
+                # Q/P; a wheel off the rail carries no force at all (Q = P = 0): reported as 0
+                lateral = self.lateral_force[:, k]
+                return np.divide(lateral, normal, out=np.zeros_like(lateral), where=normal > 0)
+            static = self.metadata["static_wheel_loads"][target]
+            return (static - normal) / static
         if variable not in RESPONSE_VARIABLES:
-            raise KeyError(f"unknown variable {variable!r}; use one of {RESPONSE_VARIABLES} or wheel_rail_force")
+            raise KeyError(f"unknown variable {variable!r}; use one of {RESPONSE_VARIABLES}, wheel_rail_force or "
+                           f"(3D) {', '.join(WHEEL_VARIABLES_3D)}")
         aliases = self.metadata.get("requested_dof_names", {})
         dof = aliases.get(target, target)
         if dof not in self.dof_names:

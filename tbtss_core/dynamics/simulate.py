@@ -157,10 +157,14 @@ def build_model(spec: SimulationSpec) -> Model:
 
     Returns
     -------
-    Model
+    Model or Model3D
+        :class:`Model3D` (``dynamics/simulate3d.py``) for ``spec.model == '3d'``.
     """
     if not isinstance(spec, SimulationSpec):
         spec = SimulationSpec.model_validate(spec)
+    if spec.model == "3d":
+        from tbtss_core.dynamics.simulate3d import build_model_3d
+        return build_model_3d(spec)
     track_spec, solver = spec.track, spec.solver
     speed, dt = spec.speed, solver.dt
     span = spec.train.wheel_span()
@@ -416,8 +420,12 @@ def simulate(model_or_spec, fields: Mapping[str, np.ndarray] | None = None, *,
     ValueError
         Bad fields.
     """
+    from tbtss_core.dynamics.simulate3d import Model3D, simulate_3d
+
     wall0 = _time.perf_counter()
-    model = model_or_spec if isinstance(model_or_spec, Model) else build_model(model_or_spec)
+    model = model_or_spec if isinstance(model_or_spec, (Model, Model3D)) else build_model(model_or_spec)
+    if isinstance(model, Model3D):
+        return simulate_3d(model, fields, should_stop=should_stop)
     spec, track, vehicle = model.spec, model.track, model.vehicle
     solver = spec.solver
     dt, speed = solver.dt, spec.speed

@@ -131,7 +131,58 @@ def hermite_shape(xi: float, length: float) -> tuple[np.ndarray, np.ndarray]:
     return values, slopes
 
 
-class TrackModel:
+class FieldsAlongTrack:
+    """Per-sleeper fields of the random parameter types (shared by the vertical and 3D tracks).
+
+    Needs ``self.layout`` (:class:`TrackLayout`) and ``self.values`` (the spec's track values).
+    """
+
+    layout: TrackLayout
+    values: dict
+
+    def default_fields(self) -> dict[str, np.ndarray]:
+        """Per-sleeper arrays of the spec's (deterministic) values, SI, per the spec's reading."""
+        ns = self.layout.n_sleepers
+        return {name: np.full(ns, float(self.values[key])) for name, key in FIELD_TYPES.items()}
+
+    def expand_fields(self, fields: Mapping[str, np.ndarray] | None) -> dict[str, np.ndarray]:
+        """Per-sleeper arrays from per-section (length N) or per-sleeper (length n_sleepers) fields.
+
+        Outside the zone every value stays the spec's deterministic one.
+
+        Raises
+        ------
+        ValueError
+            Unknown type, wrong length, or a non-finite or negative (stiffness ≤ 0) value.
+        """
+        out = self.default_fields()
+        if not fields:
+            return out
+        sections = self.layout.section_of_sleeper()
+        in_zone = sections >= 0
+        for name, value in fields.items():
+            if name not in FIELD_TYPES:
+                raise ValueError(f"fields: unknown parameter type {name!r} (known: {', '.join(FIELD_TYPES)})")
+            arr = np.asarray(value, dtype=float)
+            if arr.ndim != 1:
+                raise ValueError(f"fields[{name!r}] must be one-dimensional")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"fields[{name!r}] holds a non-finite value")
+            if name.startswith("k") and np.any(arr <= 0):
+                raise ValueError(f"fields[{name!r}]: stiffness must be positive (min {arr.min():g})")
+            if name.startswith("c") and np.any(arr < 0):
+                raise ValueError(f"fields[{name!r}]: damping must not be negative (min {arr.min():g})")
+            if arr.size == self.layout.n_sections:
+                out[name][in_zone] = arr[sections[in_zone]]
+            elif arr.size == self.layout.n_sleepers:
+                out[name] = arr.copy()
+            else:
+                raise ValueError(f"fields[{name!r}] has {arr.size} values; give one per zone section "
+                                 f"({self.layout.n_sections}) or one per sleeper ({self.layout.n_sleepers})")
+        return out
+
+
+class TrackModel(FieldsAlongTrack):
     """Vertical track: DOF map, constant rail matrices, spring lists and field assembly.
 
     Parameters
@@ -258,48 +309,6 @@ class TrackModel:
         if end > 0:
             depth = np.maximum(depth, np.clip((x - (lay.x_end - end)) / end, 0, 1))
         return depth
-
-    # ----------------------------------------------------------------- fields
-    def default_fields(self) -> dict[str, np.ndarray]:
-        """Per-sleeper arrays of the spec's (deterministic) values, SI, per the spec's reading."""
-        ns = self.layout.n_sleepers
-        return {name: np.full(ns, float(self.values[key])) for name, key in FIELD_TYPES.items()}
-
-    def expand_fields(self, fields: Mapping[str, np.ndarray] | None) -> dict[str, np.ndarray]:
-        """Per-sleeper arrays from per-section (length N) or per-sleeper (length n_sleepers) fields.
-
-        Outside the zone every value stays the spec's deterministic one.
-
-        Raises
-        ------
-        ValueError
-            Unknown type, wrong length, or a non-finite or negative (stiffness ≤ 0) value.
-        """
-        out = self.default_fields()
-        if not fields:
-            return out
-        sections = self.layout.section_of_sleeper()
-        in_zone = sections >= 0
-        for name, value in fields.items():
-            if name not in FIELD_TYPES:
-                raise ValueError(f"fields: unknown parameter type {name!r} (known: {', '.join(FIELD_TYPES)})")
-            arr = np.asarray(value, dtype=float)
-            if arr.ndim != 1:
-                raise ValueError(f"fields[{name!r}] must be one-dimensional")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"fields[{name!r}] holds a non-finite value")
-            if name.startswith("k") and np.any(arr <= 0):
-                raise ValueError(f"fields[{name!r}]: stiffness must be positive (min {arr.min():g})")
-            if name.startswith("c") and np.any(arr < 0):
-                raise ValueError(f"fields[{name!r}]: damping must not be negative (min {arr.min():g})")
-            if arr.size == self.layout.n_sections:
-                out[name][in_zone] = arr[sections[in_zone]]
-            elif arr.size == self.layout.n_sleepers:
-                out[name] = arr.copy()
-            else:
-                raise ValueError(f"fields[{name!r}] has {arr.size} values; give one per zone section "
-                                 f"({self.layout.n_sections}) or one per sleeper ({self.layout.n_sleepers})")
-        return out
 
     def spring_values(self, fields: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Stiffness (N/m) and damping (N·s/m) of every spring of ``spring_a``/``spring_b``.

@@ -3,13 +3,19 @@
 The train is described by data, not by hand-written matrices: a list of :class:`Body` (each with
 named DOFs and a mass or inertia per DOF) and a list of :class:`Connection` (a linear
 spring-damper between points on two bodies, with lever arms). :func:`assemble_vehicle` turns them
-into the matrices. The 3D model adds DOFs (``y``, ``roll``, ``yaw``…) and connection directions
-through :func:`point_jacobian` without touching the assembly.
+into the matrices. The 3D model adds DOFs (``x``, ``y``, roll ``rx``, yaw ``rz``) and connection
+directions (``x``, ``y``) through :func:`point_jacobian` without touching the assembly.
 
-Conventions (vertical plane): ``x`` forward (direction of travel), ``z`` up. ``pitch`` is the
-rotation about the lateral axis ``y`` (pointing left), right-handed, so a positive pitch lowers
-the front of a body: a point at longitudinal offset ℓ ahead of the reference point moves by
-``z − ℓ·pitch``. Displacements are measured from the static equilibrium on rigid smooth track.
+Conventions: ``x`` forward (direction of travel), ``y`` to the left, ``z`` up (right-handed).
+Rotations are right-handed about the body axes: roll ``rx`` about x (a positive roll lifts the
+left side), ``pitch`` about y (a positive pitch lowers the front), yaw ``rz`` about z (a positive
+yaw turns the front to the left). A point at (ℓ, b, h) from the reference point (ahead, to the
+left, above) moves by
+
+    dx = x + h·pitch − b·rz,   dy = y + ℓ·rz − h·rx,   dz = z + b·rx − ℓ·pitch
+
+(small rotations; the vertical model has z and pitch only, dz = z − ℓ·pitch). Displacements are
+measured from the static equilibrium on rigid smooth track.
 """
 
 from __future__ import annotations
@@ -52,10 +58,12 @@ class Body:
 
 @dataclass(frozen=True)
 class Point:
-    """A point on a body, at longitudinal lever arm ``offset`` (m, forward positive)."""
+    """A point on a body: lever arms ``offset`` (forward), ``lateral`` (to the left), ``height`` (up), m."""
 
     body: str
     offset: float = 0.0
+    lateral: float = 0.0
+    height: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -83,29 +91,36 @@ class WheelContact:
     x: float
 
 
-def point_jacobian(body: Body, offset: float, direction: str) -> np.ndarray:
+#: Motion of a point (ℓ, b, h) along each direction per unit of each body DOF (module docstring).
+_LEVER = {
+    "x": {"x": lambda l, b, h: 1.0, "pitch": lambda l, b, h: h, "rz": lambda l, b, h: -b},
+    "y": {"y": lambda l, b, h: 1.0, "rz": lambda l, b, h: l, "rx": lambda l, b, h: -h},
+    "z": {"z": lambda l, b, h: 1.0, "rx": lambda l, b, h: b, "pitch": lambda l, b, h: -l},
+}
+
+
+def point_jacobian(body: Body, offset: float, direction: str, lateral: float = 0.0, height: float = 0.0) -> np.ndarray:
     """Motion of a body point along ``direction`` per unit of each body DOF.
 
     Parameters
     ----------
     body : Body
-    offset : float
-        Longitudinal lever arm from the reference point, m.
-    direction : str
-        ``'z'`` (vertical). The 3D model adds ``'y'`` (and the roll/yaw lever arms).
+    offset, lateral, height : float
+        Lever arms of the point from the reference point: ahead, to the left, above, m.
+    direction : {'x', 'y', 'z'}
 
     Returns
     -------
     ndarray, shape (len(body.dofs),)
     """
+    if direction not in _LEVER:
+        raise ValueError(f"unknown connection direction {direction!r} (use 'x', 'y' or 'z')")
     jac = np.zeros(len(body.dofs))
-    if direction != "z":
-        raise NotImplementedError(f"connection direction {direction!r} is not in the vertical model")
+    levers = _LEVER[direction]
     for k, dof in enumerate(body.dofs):
-        if dof == "z":
-            jac[k] = 1.0
-        elif dof == "pitch":
-            jac[k] = -offset
+        lever = levers.get(dof)
+        if lever is not None:
+            jac[k] = lever(offset, lateral, height)
     return jac
 
 
@@ -189,7 +204,7 @@ def assemble_vehicle(bodies: Sequence[Body], connections: Sequence[Connection],
         body = by_name[point.body]
         jac = np.zeros(n)
         k0 = start[body.name]
-        jac[k0:k0 + len(body.dofs)] = point_jacobian(body, point.offset, direction)
+        jac[k0:k0 + len(body.dofs)] = point_jacobian(body, point.offset, direction, point.lateral, point.height)
         return jac
 
     stiffness = np.zeros((n, n))
@@ -208,15 +223,26 @@ def assemble_vehicle(bodies: Sequence[Body], connections: Sequence[Connection],
     wheel_names = [c.name for c in contacts]
     support = np.column_stack([global_jacobian(c.point, "z") for c in contacts])  # (n, n_w)
     wheel_dof = np.array([int(np.flatnonzero(support[:, j])[0]) for j in range(len(contacts))])
-    # Rigid supports at the wheels: [K  B; Bᵀ 0] [u; -P] = [g; 0] gives the reactions P.
+    # Rigid supports at the wheels: [K  B; Bᵀ 0] [u; -P] = [g; 0] gives the reactions P. In 3D the
+    # rigid rails also hold the wheelsets in x, y and yaw (no load acts there on a symmetric car;
+    # without these supports the car's longitudinal and lateral rigid-body modes are free).
+    held = sorted({start[c.point.body] + by_name[c.point.body].dofs.index(dof) for c in contacts
+                   for dof in ("x", "y", "rz") if dof in by_name[c.point.body].dofs})
+    if held:
+        holds = np.zeros((n, len(held)))
+        holds[held, np.arange(len(held))] = 1.0
+        support_all = np.column_stack([support, holds])
+    else:
+        support_all = support
     n_w = len(contacts)
-    saddle = np.zeros((n + n_w, n + n_w))
+    n_s = support_all.shape[1]
+    saddle = np.zeros((n + n_s, n + n_s))
     saddle[:n, :n] = stiffness
-    saddle[:n, n:] = support
-    saddle[n:, :n] = support.T
-    rhs = np.concatenate([gravity, np.zeros(n_w)])
+    saddle[:n, n:] = support_all
+    saddle[n:, :n] = support_all.T
+    rhs = np.concatenate([gravity, np.zeros(n_s)])
     solution = np.linalg.solve(saddle, rhs)
-    static_load = -solution[n:]  # reaction pushing the wheels up = compression
+    static_load = -solution[n:n + n_w]  # reaction pushing the wheels up = compression
     if np.any(static_load <= 0):
         raise ValueError("a wheel carries no static load; check the vehicle geometry")
     return VehicleModel(
@@ -282,6 +308,89 @@ def car_description(index: int, values: Mapping[str, float], x_front_axle: float
     order = [0, 1, 4] + [2, 3, 5, 6]
     bodies = [bodies[i] for i in order]
     return bodies, connections, contacts
+
+
+def car_description_3d(index: int, values: Mapping[str, float], x_front_axle: float
+                       ) -> tuple[list[Body], list[Connection], list[WheelContact]]:
+    """Bodies, connections and wheel contacts of one 38-DOF car (the whole car, both sides).
+
+    Car body and bogies have x, y, z, rx (roll), pitch, rz (yaw); wheelsets x, y, z, rx, rz (no
+    spin). Per side of each axle box a primary spring-damper in x, y, z at the axle height, at
+    lateral ±b1; per side of each bogie an air spring in x, y, z at ±b2, a lateral damper and an
+    anti-yaw (longitudinal) damper at ±b_yaw, all at the height of the secondary suspension
+    (H_cb below the body CG, H_bt above the bogie CG). The wheel contacts are the points of the
+    rolling circles, ±b0 from the wheelset centre and r0 below it; ``.left`` is the +y wheel.
+
+    Parameters
+    ----------
+    index : int
+        1-based car number.
+    values : mapping
+        Resolved vehicle values (keys of ``presets.VEHICLE_PRESETS``), SI.
+    x_front_axle : float
+        Position of the car's first wheelset relative to the train's front wheel, m (≤ 0).
+
+    Returns
+    -------
+    bodies, connections, contacts
+    """
+    v = values
+    lc, lt = v["bogie_half_distance"], v["wheelbase_half"]
+    b1, b2, byaw, b0 = v["primary_half_span"], v["secondary_half_span"], v["anti_yaw_half_span"], v["contact_half_span"]
+    h_cb, h_bt, h_tw = v["body_cg_above_secondary"], v["secondary_above_bogie_cg"], v["bogie_cg_above_axle"]
+    r0 = v["wheel_radius"]
+    car = f"{car_prefix(index)}"
+    body_x = x_front_axle - lt - lc
+    six = ("x", "y", "z", "rx", "pitch", "rz")
+    five = ("x", "y", "z", "rx", "rz")
+    bodies = [Body(f"{car}.body", six, (v["body_mass"], v["body_mass"], v["body_mass"], v["body_roll_inertia"],
+                                        v["body_pitch_inertia"], v["body_yaw_inertia"]), body_x)]
+    bogies, wheelsets = [], []
+    connections: list[Connection] = []
+    contacts: list[WheelContact] = []
+    sides = ((+1.0, "left"), (-1.0, "right"))
+    for j, bogie_offset in enumerate((+lc, -lc), start=1):
+        bogie = f"{car}.bogie{j}"
+        bogie_x = body_x + bogie_offset
+        bogies.append(Body(bogie, six, (v["bogie_mass"], v["bogie_mass"], v["bogie_mass"], v["bogie_roll_inertia"],
+                                        v["bogie_pitch_inertia"], v["bogie_yaw_inertia"]), bogie_x))
+        for s, side in sides:
+            upper = Point(f"{car}.body", bogie_offset, s * b2, -h_cb)
+            lower = Point(bogie, 0.0, s * b2, h_bt)
+            name = f"{bogie}.secondary.{side}"
+            connections += [
+                Connection(f"{name}.z", upper, lower, v["secondary_stiffness"], v["secondary_damping"], "z"),
+                Connection(f"{name}.y", upper, lower, v["secondary_lateral_stiffness"], 0.0, "y"),
+                Connection(f"{name}.x", upper, lower, v["secondary_longitudinal_stiffness"], 0.0, "x"),
+                Connection(f"{name}.lateral_damper", upper, lower, 0.0, v["secondary_lateral_damping"], "y"),
+                Connection(f"{bogie}.anti_yaw.{side}", Point(f"{car}.body", bogie_offset, s * byaw, -h_cb),
+                           Point(bogie, 0.0, s * byaw, h_bt), 0.0, v["anti_yaw_damping"], "x"),
+            ]
+        for k, axle_offset in enumerate((+lt, -lt), start=1):
+            number = 2 * (j - 1) + k
+            wheelset = f"{car}.wheelset{number}"
+            x_axle = bogie_x + axle_offset
+            wheelsets.append(Body(wheelset, five, (v["wheelset_mass"], v["wheelset_mass"], v["wheelset_mass"],
+                                                   v["wheelset_roll_inertia"], v["wheelset_yaw_inertia"]), x_axle))
+            for s, side in sides:
+                upper = Point(bogie, axle_offset, s * b1, -h_tw)
+                lower = Point(wheelset, 0.0, s * b1, 0.0)
+                name = f"{wheelset}.primary.{side}"
+                connections += [
+                    Connection(f"{name}.z", upper, lower, v["primary_stiffness"], v["primary_damping"], "z"),
+                    Connection(f"{name}.y", upper, lower, v["primary_lateral_stiffness"],
+                               v["primary_lateral_damping"], "y"),
+                    Connection(f"{name}.x", upper, lower, v["primary_longitudinal_stiffness"],
+                               v["primary_longitudinal_damping"], "x"),
+                ]
+                contacts.append(WheelContact(f"{wheelset}.{side}", Point(wheelset, 0.0, s * b0, -r0), x_axle))
+    # body, bogie 1, bogie 2, wheelsets 1–4: each car's 38 DOFs contiguous
+    return bodies + bogies + wheelsets, connections, contacts
+
+
+def car_prefix(index: int) -> str:
+    """Contract name of car ``index`` (1-based): ``car1``, ``car2``, …"""
+    return f"car{index}"
 
 
 def wheel_span(values_per_car: Sequence[Mapping[str, float]]) -> float:
