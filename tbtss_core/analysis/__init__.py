@@ -1,0 +1,1 @@
+"""Analyses built on the core's models (linear stability of the 3D vehicle)."""
