@@ -163,7 +163,7 @@ TRACK_DEFAULTS = MappingProxyType(
 CONTACT_3D_DEFAULTS = MappingProxyType(
     {
         "conicity": 0.15,  # effective conicity λe, LMA at small y, §3.2 [M]
-        "contact_angle": 0.05,  # contact angle δ0 in the centred position, rad [Prop]
+        "contact_angle": 0.025,  # contact angle δ0 in the centred position, rad: 1:40 [Prop]
         "contact_angle_parameter": 5.0,  # ε of δL − δR = 2εy/b0 [Prop]: circular arcs R_w = 0.45, R_r = 0.30 m
         "rail_crown_radius": 0.30,  # CHN60 head, §3.2 example
         "youngs_modulus": 2.1e11,  # wheel and rail steel, §3.2 example

@@ -44,9 +44,15 @@ class Eigen:
         return self.values[k], int(k)
 
 
-def linear_matrices(spec: SimulationSpec, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """M, C + C_c, K + K_c of the vehicle of ``spec`` on rigid track at ``speed`` (m/s)."""
+def linear_matrices(spec: SimulationSpec, speed: float, creep_scale: tuple[float, float, float, float] = (1, 1, 1, 1)
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """M, C + C_c, K + K_c of the vehicle of ``spec`` on rigid track at ``speed`` (m/s).
+
+    ``creep_scale`` multiplies Kalker's f11, f22, f23, f33 (e.g. a reduction factor for real
+    surfaces, or the kinematic limit of very large coefficients).
+    """
     vehicle, wheels, _ = _build_train(spec)
+    wheels.creep = wheels.creep * np.asarray(creep_scale, dtype=float)[None, :]
     names = [name.rsplit(".", 1)[0] for name in vehicle.dof_names]
     wheelsets = list(dict.fromkeys(n for n in names if ".wheelset" in n))
     ws_dof = np.array([[vehicle.dof_names.index(f"{ws}.{d}") for d in WHEELSET_DOFS] for ws in wheelsets])
@@ -63,9 +69,10 @@ def linear_matrices(spec: SimulationSpec, speed: float) -> tuple[np.ndarray, np.
     return vehicle.mass, vehicle.damping + c_c, vehicle.stiffness + k_c, vehicle.dof_names
 
 
-def eigenvalues(spec: SimulationSpec, speed: float) -> Eigen:
+def eigenvalues(spec: SimulationSpec, speed: float, creep_scale: tuple[float, float, float, float] = (1, 1, 1, 1)
+                ) -> Eigen:
     """Eigenvalues of the linearised vehicle on rigid track at ``speed`` (m/s)."""
-    M, C, K, names = linear_matrices(spec, speed)
+    M, C, K, names = linear_matrices(spec, speed, creep_scale)
     n = M.shape[0]
     minv = np.diag(1.0 / np.diag(M))
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ C]])

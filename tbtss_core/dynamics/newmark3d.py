@@ -54,7 +54,8 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
     damped : bool
         Rail (Rayleigh) damping present.
     spr_idx : ndarray of uint32, shape (n_springs, 4); spr_coef : shape (n_springs, 4)
-        A spring's elongation is Σ_m coef[m]·u[idx[m]].
+        A spring's elongation is Σ_m coef[m]·u[idx[m]]; sorted by the number of non-zero
+        coefficients (1, 2, then 3–4), the unused ones last and zero.
     spr_k, spr_c : ndarray, shape (n_springs,)
     u, v, out : ndarray, shape (n_dof,)
     scale : float
@@ -108,7 +109,26 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
                 f += ct * (v[a] - v[b])
             out[a] += scale * f
             out[b] -= scale * f
-    for q in range(spr_idx.shape[0]):
+    # springs are sorted by their number of entries: 1 (to the ground), 2, then 3 or 4
+    n1 = 0
+    while n1 < spr_idx.shape[0] and spr_coef[n1, 1] == 0.0 and spr_coef[n1, 2] == 0.0 and spr_coef[n1, 3] == 0.0:
+        n1 += 1
+    n2 = n1
+    while n2 < spr_idx.shape[0] and spr_coef[n2, 2] == 0.0 and spr_coef[n2, 3] == 0.0:
+        n2 += 1
+    for q in range(n1):
+        i0 = spr_idx[q, 0]
+        c0 = spr_coef[q, 0]
+        out[i0] += scale * c0 * c0 * (spr_k[q] * u[i0] + spr_c[q] * v[i0])
+    for q in range(n1, n2):
+        i0 = spr_idx[q, 0]
+        i1 = spr_idx[q, 1]
+        c0 = spr_coef[q, 0]
+        c1 = spr_coef[q, 1]
+        f = scale * (spr_k[q] * (c0 * u[i0] + c1 * u[i1]) + spr_c[q] * (c0 * v[i0] + c1 * v[i1]))
+        out[i0] += f * c0
+        out[i1] += f * c1
+    for q in range(n2, spr_idx.shape[0]):
         i0 = spr_idx[q, 0]
         i1 = spr_idx[q, 1]
         i2 = spr_idx[q, 2]
@@ -398,10 +418,12 @@ def integrate_3d(step_begin, step_end, coef, iparam,
         (N, Fx, H, Mz) at the current step; updated.
     out_f : ndarray, shape (n_out, n_w, 2)
         Recorded N and the outward lateral force s·H.
-    energy : ndarray, shape (n_out, 6)
+    energy : ndarray, shape (n_out, 7)
         kinetic, strain (with the potential Q_static·u_v + gravity·u_v of the constant loads of the
         rigid-track equilibrium), contact potential (Hertz with the constraint), dissipated, gravity
-        work, contact work (traction + creep power on the bodies).
+        work, contact work (traction + creep power on the bodies), and the creep part of it (J).
+    energy_state : ndarray, shape (6,)
+        dissipated, contact work and creep work so far, and the last vᵀCv, contact and creep power.
     stats : ndarray of int, shape (5,)
 
     Returns
@@ -589,15 +611,23 @@ def integrate_3d(step_begin, step_end, coef, iparam,
         # influence of the wheelsets' rail loads on each other (both windows in the same system)
         for i in range(nws):
             hi = i + wb if i + wb < nws - 1 else nws - 1
-            lo = i - wb if i - wb > 0 else 0
-            for k in range(lo, hi + 1):
+            for k in range(i, hi + 1):
                 col = k - i + wb
-                G[i, col, 0] = _window_dot(Z[i, 0], zstart[i, 0], zlen[i, 0], ZD[k, 0], zstart[k, 0], zlen[k, 0])
-                G[i, col, 1] = _window_dot(Z[i, 1], zstart[i, 1], zlen[i, 1], ZD[k, 1], zstart[k, 1], zlen[k, 1])
-                G[i, col, 2] = _window_dot(Z[i, 2], zstart[i, 2], zlen[i, 2], ZD[k, 2], zstart[k, 2], zlen[k, 2])
-                G[i, col, 3] = _window_dot(Z[i, 2], zstart[i, 2], zlen[i, 2], ZD[k, 3], zstart[k, 3], zlen[k, 3])
-                G[i, col, 4] = _window_dot(Z[i, 3], zstart[i, 3], zlen[i, 3], ZD[k, 2], zstart[k, 2], zlen[k, 2])
-                G[i, col, 5] = _window_dot(Z[i, 3], zstart[i, 3], zlen[i, 3], ZD[k, 3], zstart[k, 3], zlen[k, 3])
+                g = G[i, col]
+                g[0] = _window_dot(Z[i, 0], zstart[i, 0], zlen[i, 0], ZD[k, 0], zstart[k, 0], zlen[k, 0])
+                g[1] = _window_dot(Z[i, 1], zstart[i, 1], zlen[i, 1], ZD[k, 1], zstart[k, 1], zlen[k, 1])
+                g[2] = _window_dot(Z[i, 2], zstart[i, 2], zlen[i, 2], ZD[k, 2], zstart[k, 2], zlen[k, 2])
+                g[3] = _window_dot(Z[i, 2], zstart[i, 2], zlen[i, 2], ZD[k, 3], zstart[k, 3], zlen[k, 3])
+                g[4] = _window_dot(Z[i, 3], zstart[i, 3], zlen[i, 3], ZD[k, 2], zstart[k, 2], zlen[k, 2])
+                g[5] = _window_dot(Z[i, 3], zstart[i, 3], zlen[i, 3], ZD[k, 3], zstart[k, 3], zlen[k, 3])
+                # bᵢᵀS⁻¹bₖ is symmetric: the (k, i) entry swaps the A cross terms
+                mirror = G[k, i - k + wb]
+                mirror[0] = g[0]
+                mirror[1] = g[1]
+                mirror[2] = g[2]
+                mirror[3] = g[4]
+                mirror[4] = g[3]
+                mirror[5] = g[5]
         # self-block sensitivities D_k = d o / d F (10 × 8) from the wheelset's own forces
         for k in range(nws):
             c = ws_car[k]
@@ -858,6 +888,7 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                 dis += vt[k] * work_t[k]
             dis += _quadratic(vC_p, vC_i, vC_d, vv)
             power = 0.0
+            creep_power = 0.0
             for k in range(nws):
                 for vec in range(4):
                     sy = sys_of_vec[vec]
@@ -882,11 +913,15 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                     dofk = ws_dof[k]
                     lv = vv[dofk[0]] - side * b0 * vv[dofk[4]]
                     ywc_rate = vv[dofk[1]] + r0 * vv[dofk[3]]
-                    power += nn * ddelta + force[j, 1] * lv + fy * (ywc_rate - y_rate) + force[j, 3] * vv[dofk[4]]
+                    creep = force[j, 1] * lv + fy * (ywc_rate - y_rate) + force[j, 3] * vv[dofk[4]]
+                    power += nn * ddelta + creep
+                    creep_power += creep
             energy_state[0] += 0.5 * dt * (energy_state[2] + dis)
             energy_state[1] += 0.5 * dt * (energy_state[3] + power)
+            energy_state[4] += 0.5 * dt * (energy_state[5] + creep_power)
             energy_state[2] = dis
             energy_state[3] = power
+            energy_state[5] = creep_power
         if (n + 1) % dec == 0:
             row = (n + 1) // dec
             record_3d(row, rec_kind, rec_dofs, rec_w, ut, vt, at, uv, vv, av, out_u, out_v, out_a)
@@ -924,5 +959,6 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                 energy[row, 4] = wg
                 energy[row, 3] = energy_state[0]
                 energy[row, 5] = energy_state[1]
+                energy[row, 6] = energy_state[4]
     stats[4] += counter[0]
     return OK

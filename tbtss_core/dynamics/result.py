@@ -61,7 +61,8 @@ class SimulationResult:
         Facts about the run (DOF count, steps, wall time, static wheel loads, contact iterations…).
     energy : dict of ndarray, optional
         With ``output.energy``: ``kinetic``, ``strain``, ``hertz``, ``dissipated``,
-        ``gravity_work``, ``contact_work`` (J, shape (nt,)).
+        ``gravity_work``, ``contact_work`` (J, shape (nt,)); in 3D also ``creep_work``, the part
+        of ``contact_work`` done by the creep forces.
     lateral_force : ndarray, shape (nt, n_wheel), optional
         3D only: the lateral force of each wheel on its rail, N, positive outwards (spreading the
         gauge: +y on the left rail, −y on the right): the normal force's lateral component minus

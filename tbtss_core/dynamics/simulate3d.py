@@ -449,11 +449,12 @@ def _wheelset_band(model: Model3D, windows: tuple[int, int, int]) -> int:
 
 
 def contact_power(model: Model3D, rows: ContactRows, u: np.ndarray, v: np.ndarray, forces: np.ndarray,
-                  x_wheels: np.ndarray, rate_z: np.ndarray, rate_y: np.ndarray) -> float:
-    """Power of the contact on the bodies at fixed state: Σ N·∂δ/∂t + the creep forces' power (W)."""
+                  x_wheels: np.ndarray, rate_z: np.ndarray, rate_y: np.ndarray) -> tuple[float, float]:
+    """Power of the contact on the bodies, Σ N·∂δ/∂t (traction) + the creep forces' power, and the latter (W)."""
     track, wheels = model.track, model.wheels
     speed = model.spec.speed
     power = 0.0
+    creep_power = 0.0
     nt = track.n_dof
     o = (rows.u_rows @ u + rows.offset).reshape(-1, 5)
     for j, x in enumerate(x_wheels):
@@ -467,8 +468,10 @@ def contact_power(model: Model3D, rows: ContactRows, u: np.ndarray, v: np.ndarra
         d = model.wheelset_dofs[j // 2] + nt
         lv = v[d[0]] - s * wheels.b0[j] * v[d[4]]
         y_rate = v[d[1]] + wheels.r0[j] * v[d[3]] - by_value @ v[:nt]
-        power += n_ * ddelta + fx * lv + fy * y_rate + mz * v[d[4]]
-    return power
+        creep = fx * lv + fy * y_rate + mz * v[d[4]]
+        power += n_ * ddelta + creep
+        creep_power += creep
+    return power, creep_power
 
 
 def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, *,
@@ -503,8 +506,8 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
     out_f[0, :, 0] = force[:, 0]
     out_f[0, :, 1] = model.wheels.side * force[:, 2]
     want_energy = spec.output.energy
-    energy = np.zeros((n_out, 6) if want_energy else (1, 6))
-    energy_state = np.zeros(4)
+    energy = np.zeros((n_out, 7) if want_energy else (1, 7))
+    energy_state = np.zeros(6)
     if want_energy:
         M, C, K, rows = start.mass, start.damping, start.stiffness, start.rows
         o = (rows.u_rows @ u + rows.offset).reshape(-1, 5)
@@ -512,9 +515,10 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
         hertz0 = float(np.sum(0.4 * delta**2.5 / model.wheels.hertz_g**1.5))
         gravity0 = float(vehicle.gravity_load @ uv)
         strain0 = 0.5 * u @ (K @ u) + float((model.q_static + vehicle.gravity_load) @ uv)
-        energy[0] = [0.5 * v @ (M @ v), strain0, hertz0, 0.0, gravity0, 0.0]
+        energy[0] = [0.5 * v @ (M @ v), strain0, hertz0, 0.0, gravity0, 0.0, 0.0]
         energy_state[2] = v @ (C @ v)
-        energy_state[3] = contact_power(model, rows, u, v, force, model.wheel_x0, model.rate_z[0], model.rate_y[0])
+        energy_state[3], energy_state[5] = contact_power(model, rows, u, v, force, model.wheel_x0, model.rate_z[0],
+                                                         model.rate_y[0])
 
     lay = track.layout
     coef = np.array([dt, beta, gamma, am, af, speed, solver.contact_tolerance, solver.max_force_factor,
@@ -578,7 +582,7 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
     energy_out = None
     if want_energy:
         energy_out = {key: energy[:, k].copy() for k, key in enumerate(
-            ("kinetic", "strain", "hertz", "dissipated", "gravity_work", "contact_work"))}
+            ("kinetic", "strain", "hertz", "dissipated", "gravity_work", "contact_work", "creep_work"))}
         energy_out["gravity_work"] -= energy_out["gravity_work"][0]
     return SimulationResult(time=time_axis, dof_names=list(model.record_names), displacement=out_u,
                             velocity=out_v, acceleration=out_a, wheel_names=list(model.wheel_names),

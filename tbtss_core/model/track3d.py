@@ -304,6 +304,12 @@ class Track3DModel(FieldsAlongTrack):
                 c_factor.append(2.0 * cx)
                 sleeper.append(max(i, 0))
                 system.append(systems.pop())
+        # sorted by the number of entries (the kernel loops over 1-, 2- and 3/4-entry springs apart)
+        order = np.argsort([sum(1 for c in row if c != 0.0) for row in coef], kind="stable")
+        idx, coef = [idx[i] for i in order], [coef[i] for i in order]
+        k_field, k_factor = [k_field[i] for i in order], [k_factor[i] for i in order]
+        c_field, c_factor = [c_field[i] for i in order], [c_factor[i] for i in order]
+        sleeper, system = [sleeper[i] for i in order], [system[i] for i in order]
         self.spring_idx = np.array(idx, dtype=np.int64)
         self.spring_coef = np.array(coef, dtype=float)
         self._k_field = np.array(k_field, dtype=np.int64)
