@@ -48,15 +48,33 @@ def hunting_run(car: dict, speed_kmh: float, duration: float, track: dict | None
     return spec, simulate(spec)
 
 
-def lateral_growth_rate(result, after: float = 0.4) -> float:
-    """Exponential growth rate (1/s) of the wheelset's lateral oscillation band-passed 2–20 Hz."""
-    y = result.response("displacement:car1.wheelset1.y")
-    sos = butter(4, [2.0, 20.0], btype="band", fs=1 / (result.time[1] - result.time[0]), output="sos")
-    band = sosfiltfilt(sos, y)
-    keep = result.time > after
-    peaks, _ = find_peaks(np.abs(band[keep]))
-    t, amplitude = result.time[keep][peaks][1:-1], np.abs(band[keep][peaks])[1:-1]
-    return float(np.polyfit(t, np.log(amplitude), 1)[0])
+def identified_growth_rate(result, after: float = 0.5, order: int = 6, rate: float = 100.0) -> float:
+    """Growth rate (1/s) of the least damped hunting mode identified in the wheelset's lateral motion.
+
+    The motion after the kink (band-passed 2–20 Hz, resampled at ``rate``) is a sum of damped
+    sinusoids; the matrix-pencil method (Hua & Sarkar 1990) finds their poles. With anti-yaw
+    dampers the two bogies' hunting modes lie 0.1 Hz apart and beat, so that a fit of the
+    envelope over a few seconds can grow while every mode decays; the poles separate them.
+    Returns the largest real part among the poles at 3–9 Hz.
+    """
+    t = result.time
+    fs = 1 / (t[1] - t[0])
+    y = sosfiltfilt(butter(4, [2.0, 20.0], btype="band", fs=fs, output="sos"),
+                    result.response("displacement:car1.wheelset1.y"))
+    x = y[(t >= after) & (t <= t[-1] - 0.2)][::int(round(fs / rate))]
+    pencil = x.size // 3
+    hankel = np.array([x[k:k + pencil + 1] for k in range(x.size - pencil)])
+    basis = np.linalg.svd(hankel, full_matrices=False)[2][:order].conj().T
+    poles = np.log(np.linalg.eigvals(np.linalg.pinv(basis[:-1]) @ basis[1:])) * rate
+    hunting = poles[(poles.imag > 2 * np.pi * 3) & (poles.imag < 2 * np.pi * 9)]
+    return float(hunting.real.max())
+
+
+def eigen_growth_rate(spec) -> float:
+    """Largest real part of the linearised vehicle's eigenvalues at 3–9 Hz (the hunting modes)."""
+    eig = eigenvalues(spec, spec.speed)
+    frequency = eig.values.imag / (2 * np.pi)
+    return float(eig.values[(frequency > 3) & (frequency < 9)].real.max())
 
 
 def test_eigenvalues_reproduce_klingels_kinematic_wavelength():
@@ -87,21 +105,18 @@ def variant_critical_speed():
 def test_time_simulation_onset_agrees_with_the_eigenvalues_within_five_percent(variant_critical_speed):
     # without anti-yaw dampers the motor car hunts at ≈ 300 km/h: a speed the tests can afford
     v_eig = variant_critical_speed.speed_kmh
-    rates = {}
+    simulated, linear = {}, {}
     for factor in (0.95, 1.05):
         spec, result = hunting_run(NO_YAW_DAMPERS, factor * v_eig, 1.5, RIGID)
-        rates[factor] = lateral_growth_rate(result)
-        eig = eigenvalues(spec, spec.speed)
-        frequency = np.abs(eig.values.imag) / (2 * np.pi)
-        hunting = eig.values[(frequency > 3) & (frequency < 12)]
-        rates[f"eig {factor}"] = hunting.real.max()
-    assert rates[0.95] < 0 < rates[1.05], rates
+        simulated[factor] = identified_growth_rate(result)
+        linear[factor] = eigen_growth_rate(spec)
+    assert simulated[0.95] < 0 < simulated[1.05], simulated
     # the onset by linear interpolation of the simulated growth rates
-    onset = v_eig * (0.95 + 0.1 * (-rates[0.95]) / (rates[1.05] - rates[0.95]))
+    onset = v_eig * (0.95 + 0.1 * (-simulated[0.95]) / (simulated[1.05] - simulated[0.95]))
     assert onset == pytest.approx(v_eig, rel=0.05)
-    # and the growth rates themselves are the eigenvalues' real parts (within 0.15 1/s)
-    assert rates[0.95] == pytest.approx(rates["eig 0.95"], abs=0.15)
-    assert rates[1.05] == pytest.approx(rates["eig 1.05"], abs=0.15)
+    # and the growth rates themselves are the eigenvalues' real parts
+    for factor in (0.95, 1.05):
+        assert simulated[factor] == pytest.approx(linear[factor], abs=0.15), (simulated, linear)
 
 
 @pytest.mark.parametrize("preset", ["crh3-motor", "crh3-trailer"])
@@ -118,26 +133,23 @@ def test_presets_are_stable_well_above_250_kmh(preset):
 
 
 def test_preset_lateral_motion_decays_at_300_kmh_on_the_default_track():
-    _, result = hunting_run({"preset": "crh3-motor"}, 300.0, 1.2)
-    assert lateral_growth_rate(result) < -1.0
-
-
-def envelope_ratio(result, early=(1.0, 1.5), late=(3.0, 3.5)) -> float:
-    """Late over early peak of the band-passed lateral motion: > 1 grows, < 1 decays."""
-    y = result.response("displacement:car1.wheelset1.y")
-    sos = butter(4, [2.0, 20.0], btype="band", fs=1 / (result.time[1] - result.time[0]), output="sos")
-    band = np.abs(sosfiltfilt(sos, y))
-    window = lambda a, b: band[(result.time >= a) & (result.time < b)].max()  # noqa: E731
-    return window(*late) / window(*early)
+    _, result = hunting_run({"preset": "crh3-motor"}, 300.0, 1.5)
+    assert identified_growth_rate(result) < -1.0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["crh3-motor", "crh3-trailer"])
 def test_preset_onset_in_time_agrees_with_the_eigenvalues(preset):
-    # with anti-yaw dampers the two bogies' hunting modes lie 0.1 Hz apart: over a second or two
-    # their beating hides which one grows, so the motion is compared 2 s apart on a longer run
     spec = SimulationSpec.model_validate({"model": "3d", "train": {"cars": [{"preset": preset}]}, "speed_kmh": 250.0})
     v_eig = critical_speed(spec).speed_kmh
-    below = envelope_ratio(hunting_run({"preset": preset}, 0.95 * v_eig, 3.6, RIGID)[1])
-    above = envelope_ratio(hunting_run({"preset": preset}, 1.05 * v_eig, 3.6, RIGID)[1])
-    assert below < 1 < above, (below, above)
+    rates = [identified_growth_rate(hunting_run({"preset": preset}, f * v_eig, 2.0, RIGID)[1]) for f in (0.95, 1.05)]
+    assert rates[0] < 0 < rates[1], rates
+    onset = v_eig * (0.95 + 0.1 * (-rates[0]) / (rates[1] - rates[0]))
+    assert onset == pytest.approx(v_eig, rel=0.05)
+
+
+@pytest.mark.slow
+def test_preset_onset_on_the_default_track_lies_above_250_kmh():
+    # the flexible track lowers the onset below the rigid-track value; it stays far above 250 km/h
+    rates = {v: identified_growth_rate(hunting_run({"preset": "crh3-motor"}, v, 2.0)[1]) for v in (450.0, 650.0)}
+    assert rates[450.0] < 0 < rates[650.0], rates

@@ -378,7 +378,7 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                  vM_p, vM_i, vM_d, vC_p, vC_i, vC_d, vK_p, vK_i, vK_d, s_inv, car_dof0, wv,
                  ws_dof, ws_car, ws_x0, wp, q_static,
                  ut, vt, at, et, tMa, uv, vv, av, ev, vMa, gravity_v,
-                 irr_z, irr_y, rate_z, rate_y, force,
+                 irr_z, irr_y, rate_z, rate_y, force, force_prev,
                  rec_kind, rec_dofs, rec_w, out_u, out_v, out_a, out_f, energy, energy_state, stats):
     """Advance the coupled 3D system from step ``step_begin`` to ``step_end`` (t = step·Δt).
 
@@ -416,6 +416,8 @@ def integrate_3d(step_begin, step_end, coef, iparam,
         Their rates at a fixed point (d/dt at the moving contact minus nothing: V·slope + taper).
     force : ndarray, shape (n_w, 4)
         (N, Fx, H, Mz) at the current step; updated.
+    force_prev : ndarray, shape (n_w, 4)
+        The forces of the step before (Newton starts from the linear extrapolation); updated.
     out_f : ndarray, shape (n_out, n_w, 2)
         Recorded N and the outward lateral force s·H.
     energy : ndarray, shape (n_out, 7)
@@ -533,14 +535,15 @@ def integrate_3d(step_begin, step_end, coef, iparam,
     for n in range(step_begin, step_end):
         t1 = (n + 1) * dt
         # 1-2. predictors and right-hand sides
-        for k in range(nt):
-            up[k] = ut[k] + dt * vt[k] + c1 * at[k]
-            vp[k] = vt[k] + c2 * at[k]
         if generalised:
             for k in range(nt):
+                up[k] = ut[k] + dt * vt[k] + c1 * at[k]
+                vp[k] = vt[k] + c2 * at[k]
                 rhs[k] = af * et[k] - am * tMa[k]
         else:
             for k in range(nt):
+                up[k] = ut[k] + dt * vt[k] + c1 * at[k]
+                vp[k] = vt[k] + c2 * at[k]
                 rhs[k] = 0.0
         internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, rail_damped, spr_idx, spr_coef,
                            spr_k, spr_c, up, vp, rhs, -oaf)
@@ -683,7 +686,18 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                 for m in range(10):
                     D[k, m, col] = o10[m]
                 # the constant δ₀ is not part of the linear response
-        # 5. Newton on the contact forces
+        # 5. Newton on the contact forces, from the forces extrapolated linearly from the last two
+        # steps (one iteration fewer than starting from the last step's forces)
+        if n > 0:
+            for j in range(nw):
+                for m in range(4):
+                    f_now = force[j, m]
+                    force[j, m] = 2.0 * f_now - force_prev[j, m]
+                    force_prev[j, m] = f_now
+        else:
+            for j in range(nw):
+                for m in range(4):
+                    force_prev[j, m] = force[j, m]
         converged = False
         it = 0
         while it < max_iter:
