@@ -11,7 +11,7 @@ The eigenvalues are those of a rigid track; the time simulations use the 3D trac
 stiffness ×1000 (pads, blocks, and the rails' lateral bending and torsion) so that it is rigid
 for the hunting mode: near the critical speed the growth rate changes by 0.05 1/s per km/h, and
 with ×100 the rails' remaining lateral compliance (in series with the creep forces) still lowers
-the onset by ≈ 3 %. On the default (flexible) track it is lower still (docs/model.md §13).
+the onset by ≈ 2 %. On the default (flexible) track it is lower still (docs/model.md §13).
 """
 
 import numpy as np

@@ -21,8 +21,8 @@ I − Φ′·D restricted to each wheelset's own 8 unknowns: the coupling betwee
 within one step is ≤ 1e-6 of the self terms (through the rail S ≈ M; through the suspension
 βΔt²k/m ≈ 1e-5), so the iteration converges as fast as full Newton, while the residual is always
 evaluated with the complete D. The creep forces are therefore implicit in both the wheelset and
-the rail velocities — an explicit creep coupling would be unstable on the light rail (its
-creep damping f22/V per rail mass exceeds 2/Δt at low speed).
+the rail velocities — an explicit creep coupling would be unstable on the light rail head (its
+creep damping f22/V over its ≈ 5 kg within-step mass exceeds 2/Δt below ≈ 400 km/h).
 """
 
 from __future__ import annotations
@@ -378,7 +378,7 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                  vM_p, vM_i, vM_d, vC_p, vC_i, vC_d, vK_p, vK_i, vK_d, s_inv, car_dof0, wv,
                  ws_dof, ws_car, ws_x0, wp, q_static,
                  ut, vt, at, et, tMa, uv, vv, av, ev, vMa, gravity_v,
-                 irr_z, irr_y, rate_z, rate_y, force, force_prev,
+                 irr_z, irr_y, rate_z, rate_y, force,
                  rec_kind, rec_dofs, rec_w, out_u, out_v, out_a, out_f, energy, energy_state, stats):
     """Advance the coupled 3D system from step ``step_begin`` to ``step_end`` (t = step·Δt).
 
@@ -416,8 +416,6 @@ def integrate_3d(step_begin, step_end, coef, iparam,
         Their rates at a fixed point (d/dt at the moving contact minus nothing: V·slope + taper).
     force : ndarray, shape (n_w, 4)
         (N, Fx, H, Mz) at the current step; updated.
-    force_prev : ndarray, shape (n_w, 4)
-        The forces of the step before (Newton starts from the linear extrapolation); updated.
     out_f : ndarray, shape (n_out, n_w, 2)
         Recorded N and the outward lateral force s·H.
     energy : ndarray, shape (n_out, 7)
@@ -686,18 +684,7 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                 for m in range(10):
                     D[k, m, col] = o10[m]
                 # the constant δ₀ is not part of the linear response
-        # 5. Newton on the contact forces, from the forces extrapolated linearly from the last two
-        # steps (one iteration fewer than starting from the last step's forces)
-        if n > 0:
-            for j in range(nw):
-                for m in range(4):
-                    f_now = force[j, m]
-                    force[j, m] = 2.0 * f_now - force_prev[j, m]
-                    force_prev[j, m] = f_now
-        else:
-            for j in range(nw):
-                for m in range(4):
-                    force_prev[j, m] = force[j, m]
+        # 5. Newton on the contact forces
         converged = False
         it = 0
         while it < max_iter:

@@ -488,7 +488,6 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
     ut, vt, at = u[:nt].copy(), v[:nt].copy(), a[:nt].copy()
     uv, vv, av = u[nt:].copy(), v[nt:].copy(), a[nt:].copy()
     force = np.ascontiguousarray(start.forces.copy())
-    force_prev = force.copy()
     tMa = start.mass[:nt, :nt] @ at
     vMa = vehicle.mass @ av
     et, ev = tMa.copy(), vMa.copy()
@@ -552,8 +551,7 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
         status = newmark3d.integrate_3d(step, end, coef, iparam, *args_track, *args_vehicle,
                                         ut, vt, at, et, tMa, uv, vv, av, ev, vMa, vehicle.gravity_load,
                                         model.irregularity_z, model.irregularity_y, model.rate_z, model.rate_y,
-                                        force, force_prev, model.record_kind, model.record_dofs,
-                                        model.record_weights,
+                                        force, model.record_kind, model.record_dofs, model.record_weights,
                                         out_u, out_v, out_a, out_f, energy, energy_state, stats)
         if status != newmark.OK:
             _raise_diverged_3d(model, status, int(stats[2]), int(stats[3]))
