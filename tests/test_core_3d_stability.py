@@ -151,5 +151,5 @@ def test_preset_onset_in_time_agrees_with_the_eigenvalues(preset):
 @pytest.mark.slow
 def test_preset_onset_on_the_default_track_lies_above_250_kmh():
     # the flexible track lowers the onset below the rigid-track value; it stays far above 250 km/h
-    rates = {v: identified_growth_rate(hunting_run({"preset": "crh3-motor"}, v, 2.0)[1]) for v in (450.0, 650.0)}
-    assert rates[450.0] < 0 < rates[650.0], rates
+    rates = {v: identified_growth_rate(hunting_run({"preset": "crh3-motor"}, v, 2.0)[1]) for v in (450.0, 500.0)}
+    assert rates[450.0] < 0 < rates[500.0], rates
