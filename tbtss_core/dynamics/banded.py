@@ -453,3 +453,127 @@ def forward_window_any(rows, start, dofs, weights, z):
         forward_window16(rows, start, dofs, weights, z)
     else:
         forward_window(rows, start, dofs, weights, z)
+
+
+# Backward substitutions that read the factor by rows (L̃[i + d, i] = rows[i + d, d]): the same
+# products in the same order as from ``cols`` (bit-identical results), but only one copy of the
+# factor is streamed per step — the 3D track's factors (2.6 MB with both copies) then fit the
+# cache better (−15 % for the six substitutions of a 3D step).
+
+
+@njit(cache=True)
+def backward8_rows(rows, inv_d, y, x, counter):
+    """:func:`backward` from the row storage (``rows`` of 9 columns): L̃[i + d, i] = rows[i + d, d]."""
+    n = rows.shape[0]
+    tail = 8 if n > 8 else n
+    for i in range(n - 1, n - 1 - tail, -1):
+        s = y[i] * inv_d[i]
+        for d in range(n - 1 - i, 0, -1):
+            s -= rows[i + d, d] * x[i + d]
+        if abs(s) < FLUSH:
+            s = 0.0
+        x[i] = s
+    if n <= 8:
+        return
+    x8 = x[n - 1]
+    x7 = x[n - 2]
+    x6 = x[n - 3]
+    x5 = x[n - 4]
+    x4 = x[n - 5]
+    x3 = x[n - 6]
+    x2 = x[n - 7]
+    x1 = x[n - 8]
+    for i in range(n - 9, -1, -1):
+        t = (((rows[i + 8, 8] * x8 + rows[i + 7, 7] * x7) + (rows[i + 6, 6] * x6 + rows[i + 5, 5] * x5)) + ((rows[i + 4, 4] * x4 + rows[i + 3, 3] * x3) + rows[i + 2, 2] * x2))
+        s = (y[i] * inv_d[i] - t) - rows[i + 1, 1] * x1
+        if abs(s) < FLUSH:
+            s = 0.0
+            counter[0] += 1
+        x[i] = s
+        x8 = x7
+        x7 = x6
+        x6 = x5
+        x5 = x4
+        x4 = x3
+        x3 = x2
+        x2 = x1
+        x1 = s
+
+@njit(cache=True)
+def backward16_rows(rows, inv_d, y, x, counter):
+    """:func:`backward16` from the row storage (``rows`` of 17 columns)."""
+    n = rows.shape[0]
+    tail = 16 if n > 16 else n
+    for i in range(n - 1, n - 1 - tail, -1):
+        s = y[i] * inv_d[i]
+        for d in range(n - 1 - i, 0, -1):
+            s -= rows[i + d, d] * x[i + d]
+        if abs(s) < FLUSH:
+            s = 0.0
+        x[i] = s
+    if n <= 16:
+        return
+    x16 = x[n - 1]
+    x15 = x[n - 2]
+    x14 = x[n - 3]
+    x13 = x[n - 4]
+    x12 = x[n - 5]
+    x11 = x[n - 6]
+    x10 = x[n - 7]
+    x9 = x[n - 8]
+    x8 = x[n - 9]
+    x7 = x[n - 10]
+    x6 = x[n - 11]
+    x5 = x[n - 12]
+    x4 = x[n - 13]
+    x3 = x[n - 14]
+    x2 = x[n - 15]
+    x1 = x[n - 16]
+    for i in range(n - 17, -1, -1):
+        t = ((((rows[i + 16, 16] * x16 + rows[i + 15, 15] * x15) + (rows[i + 14, 14] * x14 + rows[i + 13, 13] * x13)) + ((rows[i + 12, 12] * x12 + rows[i + 11, 11] * x11) + (rows[i + 10, 10] * x10 + rows[i + 9, 9] * x9))) + (((rows[i + 8, 8] * x8 + rows[i + 7, 7] * x7) + (rows[i + 6, 6] * x6 + rows[i + 5, 5] * x5)) + ((rows[i + 4, 4] * x4 + rows[i + 3, 3] * x3) + rows[i + 2, 2] * x2)))
+        s = (y[i] * inv_d[i] - t) - rows[i + 1, 1] * x1
+        if abs(s) < FLUSH:
+            s = 0.0
+            counter[0] += 1
+        x[i] = s
+        x16 = x15
+        x15 = x14
+        x14 = x13
+        x13 = x12
+        x12 = x11
+        x11 = x10
+        x10 = x9
+        x9 = x8
+        x8 = x7
+        x7 = x6
+        x6 = x5
+        x5 = x4
+        x4 = x3
+        x3 = x2
+        x2 = x1
+        x1 = s
+
+
+
+@njit(cache=True)
+def backward_rows_any(rows, inv_d, y, x, counter):
+    """Solve L̃ᵀ x = D⁻¹ y reading ``rows`` (9 or 17 columns; other widths by the generic loop)."""
+    w1 = rows.shape[1]
+    if w1 == 9:
+        backward8_rows(rows, inv_d, y, x, counter)
+    elif w1 == 17:
+        backward16_rows(rows, inv_d, y, x, counter)
+    else:
+        n = rows.shape[0]
+        w = w1 - 1
+        for i in range(n - 1, -1, -1):
+            dmax = w if i + w < n else n - 1 - i
+            s = y[i] * inv_d[i]
+            for d in range(dmax, 0, -1):
+                s -= rows[i + d, d] * x[i + d]
+            if abs(s) < FLUSH:
+                if s != 0.0:
+                    counter[0] += 1
+                s = 0.0
+            x[i] = s
+

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tbtss_core.dynamics.banded import backward_any, forward_any, forward_window_any
+from tbtss_core.dynamics.banded import backward_rows_any, forward_any, forward_window_any
 from tbtss_core.dynamics.newmark import (MAX_DISPLACEMENT, NO_CONTACT_CONVERGENCE, NON_FINITE, OK, RUNAWAY_CONTACT,
                                          RUNAWAY_DISPLACEMENT, _dot, _matvec_add, _quadratic)
 from tbtss_core.model.creep import wheel_forces
@@ -39,8 +39,8 @@ SQRT_HALF = 0.7071067811865476
 
 
 @njit(cache=True)
-def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damped, spr_idx, spr_coef, spr_k, spr_c,
-                       u, v, out, scale):
+def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damped, s1_i, s1_k, s1_c,
+                       s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, u, v, out, scale):
     """out += scale·(K u + C v) of the 3D track, element by element.
 
     Parameters
@@ -53,10 +53,12 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
     tors_k, tors_c : ndarray, shape (n_tgroups, 2, 2)
     damped : bool
         Rail (Rayleigh) damping present.
-    spr_idx : ndarray of uint32, shape (n_springs, 4); spr_coef : shape (n_springs, 4)
-        A spring's elongation is Σ_m coef[m]·u[idx[m]]; sorted by the number of non-zero
-        coefficients (1, 2, then 3–4), the unused ones last and zero.
-    spr_k, spr_c : ndarray, shape (n_springs,)
+    s1_i, s1_k, s1_c
+        Springs to the ground on one DOF: index, stiffness and damping (coefficient folded in).
+    s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c
+        Springs on two DOFs: elongation ca·u[a] + cb·u[b].
+    s4_i, s4_coef, s4_k, s4_c : shapes (n, 4), (n, 4), (n,), (n,)
+        Springs on three or four DOFs: elongation Σ coef[m]·u[i[m]] (unused entries zero).
     u, v, out : ndarray, shape (n_dof,)
     scale : float
     """
@@ -109,37 +111,29 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
                 f += ct * (v[a] - v[b])
             out[a] += scale * f
             out[b] -= scale * f
-    # springs are sorted by their number of entries: 1 (to the ground), 2, then 3 or 4
-    n1 = 0
-    while n1 < spr_idx.shape[0] and spr_coef[n1, 1] == 0.0 and spr_coef[n1, 2] == 0.0 and spr_coef[n1, 3] == 0.0:
-        n1 += 1
-    n2 = n1
-    while n2 < spr_idx.shape[0] and spr_coef[n2, 2] == 0.0 and spr_coef[n2, 3] == 0.0:
-        n2 += 1
-    for q in range(n1):
-        i0 = spr_idx[q, 0]
-        c0 = spr_coef[q, 0]
-        out[i0] += scale * c0 * c0 * (spr_k[q] * u[i0] + spr_c[q] * v[i0])
-    for q in range(n1, n2):
-        i0 = spr_idx[q, 0]
-        i1 = spr_idx[q, 1]
-        c0 = spr_coef[q, 0]
-        c1 = spr_coef[q, 1]
-        f = scale * (spr_k[q] * (c0 * u[i0] + c1 * u[i1]) + spr_c[q] * (c0 * v[i0] + c1 * v[i1]))
+    for q in range(s1_i.shape[0]):
+        i0 = s1_i[q]
+        out[i0] += scale * (s1_k[q] * u[i0] + s1_c[q] * v[i0])
+    for q in range(s2_a.shape[0]):
+        i0 = s2_a[q]
+        i1 = s2_b[q]
+        c0 = s2_ca[q]
+        c1 = s2_cb[q]
+        f = scale * (s2_k[q] * (c0 * u[i0] + c1 * u[i1]) + s2_c[q] * (c0 * v[i0] + c1 * v[i1]))
         out[i0] += f * c0
         out[i1] += f * c1
-    for q in range(n2, spr_idx.shape[0]):
-        i0 = spr_idx[q, 0]
-        i1 = spr_idx[q, 1]
-        i2 = spr_idx[q, 2]
-        i3 = spr_idx[q, 3]
-        c0 = spr_coef[q, 0]
-        c1 = spr_coef[q, 1]
-        c2 = spr_coef[q, 2]
-        c3 = spr_coef[q, 3]
+    for q in range(s4_i.shape[0]):
+        i0 = s4_i[q, 0]
+        i1 = s4_i[q, 1]
+        i2 = s4_i[q, 2]
+        i3 = s4_i[q, 3]
+        c0 = s4_coef[q, 0]
+        c1 = s4_coef[q, 1]
+        c2 = s4_coef[q, 2]
+        c3 = s4_coef[q, 3]
         e = c0 * u[i0] + c1 * u[i1] + c2 * u[i2] + c3 * u[i3]
         r = c0 * v[i0] + c1 * v[i1] + c2 * v[i2] + c3 * v[i3]
-        f = scale * (spr_k[q] * e + spr_c[q] * r)
+        f = scale * (s4_k[q] * e + s4_c[q] * r)
         out[i0] += f * c0
         out[i1] += f * c1
         out[i2] += f * c2
@@ -373,8 +367,9 @@ def record_3d(row, rec_kind, rec_dofs, rec_w, ut, vt, at, uv, vv, av, out_u, out
 @njit(cache=True)
 def integrate_3d(step_begin, step_end, coef, iparam,
                  beam_dof0, beam_k, beam_c, beam_m, tors_dof, tors_k, tors_c, tors_m,
-                 spr_idx, spr_coef, spr_k, spr_c, lm_dofs, lm_values, sv_w, sl_v, a_w, offsets,
-                 rows0, cols0, inv0, rows1, cols1, inv1, rows2, cols2, inv2,
+                 s1_i, s1_k, s1_c, s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c,
+                 lm_dofs, lm_values, sv_w, sl_v, a_w, offsets,
+                 rows0, inv0, rows1, inv1, rows2, inv2,
                  vM_p, vM_i, vM_d, vC_p, vC_i, vC_d, vK_p, vK_i, vK_d, s_inv, car_dof0, wv,
                  ws_dof, ws_car, ws_x0, wp, q_static,
                  ut, vt, at, et, tMa, uv, vv, av, ev, vMa, gravity_v,
@@ -391,13 +386,13 @@ def integrate_3d(step_begin, step_end, coef, iparam,
     iparam : ndarray of int, shape (10,)
         max Newton iterations, decimation, window lengths of S_vert, S_lat, A (DOFs), wheelset
         band, energy flag, rail damped flag, saturation flag, DOFs per car.
-    beam_* , tors_*, spr_*, lm_*
+    beam_* , tors_*, s1_*, s2_*, s4_*, lm_*
         The track operator (:func:`internal_forces_3d`, :func:`mass_times_3d`).
     sv_w, sl_v, a_w : ndarray of int, shape (n_nodes,)
         First DOF of each rail node in S_vert (w), S_lat (v) and A (w) (combined vector).
     offsets : ndarray of int, shape (4,)
         Start of each system in the combined vector and its end.
-    rowsS, colsS, invS : banded LDLᵀ factors of each system's S.
+    rowsS, invS : banded LDLᵀ factors of each system's S (row storage, ``banded.BandedFactor``).
     vX_p, vX_i, vX_d : CSR of the vehicle M, C, K.
     s_inv : ndarray, shape (n_cars, m, m)
         S_v⁻¹ of each car (m DOFs per car, starting at car_dof0).
@@ -526,7 +521,9 @@ def integrate_3d(step_begin, step_end, coef, iparam,
     worst = 0
     no_beam = np.zeros_like(beam_k)
     no_tors = np.zeros_like(tors_k)
-    no_spr = np.zeros_like(spr_k)
+    no_s1 = np.zeros_like(s1_k)
+    no_s2 = np.zeros_like(s2_k)
+    no_s4 = np.zeros_like(s4_k)
     nwins = np.array([nwin0, nwin1, nwin2, nwin2])
     sys_of_vec = np.array([0, 1, 2, 2])
 
@@ -543,8 +540,8 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                 up[k] = ut[k] + dt * vt[k] + c1 * at[k]
                 vp[k] = vt[k] + c2 * at[k]
                 rhs[k] = 0.0
-        internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, rail_damped, spr_idx, spr_coef,
-                           spr_k, spr_c, up, vp, rhs, -oaf)
+        internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, rail_damped, s1_i, s1_k, s1_c,
+                           s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, up, vp, rhs, -oaf)
         for k in range(nv):
             uvp[k] = uv[k] + dt * vv[k] + c1 * av[k]
             vvp[k] = vv[k] + c2 * av[k]
@@ -828,9 +825,9 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                     zk = Z[k, vec]
                     for q in range(zlen[k, vec]):
                         y[off + start + q] += fl * zk[q]
-        backward_any(cols0, inv0, y[o0:o1], at[o0:o1], counter)
-        backward_any(cols1, inv1, y[o1:o2], at[o1:o2], counter)
-        backward_any(cols2, inv2, y[o2:o3], at[o2:o3], counter)
+        backward_rows_any(rows0, inv0, y[o0:o1], at[o0:o1], counter)
+        backward_rows_any(rows1, inv1, y[o1:o2], at[o1:o2], counter)
+        backward_rows_any(rows2, inv2, y[o2:o3], at[o2:o3], counter)
         for k in range(nws):
             for m in range(5):
                 qg[k, m] = 0.0
@@ -882,8 +879,8 @@ def integrate_3d(step_begin, step_end, coef, iparam,
         if want_energy:
             for k in range(nt):
                 work_t[k] = 0.0
-            internal_forces_3d(beam_dof0, no_beam, beam_c, tors_dof, no_tors, tors_c, rail_damped, spr_idx, spr_coef,
-                               no_spr, spr_c, vt, vt, work_t, 1.0)
+            internal_forces_3d(beam_dof0, no_beam, beam_c, tors_dof, no_tors, tors_c, rail_damped, s1_i, no_s1, s1_c,
+                               s2_a, s2_b, s2_ca, s2_cb, no_s2, s2_c, s4_i, s4_coef, no_s4, s4_c, vt, vt, work_t, 1.0)
             dis = 0.0
             for k in range(nt):
                 dis += vt[k] * work_t[k]
@@ -937,8 +934,9 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                 energy[row, 0] = 0.5 * (kin + _quadratic(vM_p, vM_i, vM_d, vv))
                 for k in range(nt):
                     work_t[k] = 0.0
-                internal_forces_3d(beam_dof0, beam_k, no_beam, tors_dof, tors_k, no_tors, False, spr_idx, spr_coef,
-                                   spr_k, no_spr, ut, ut, work_t, 1.0)
+                internal_forces_3d(beam_dof0, beam_k, no_beam, tors_dof, tors_k, no_tors, False, s1_i, s1_k, no_s1,
+                                   s2_a, s2_b, s2_ca, s2_cb, s2_k, no_s2, s4_i, s4_coef, s4_k, no_s4, ut, ut, work_t,
+                                   1.0)
                 pot = 0.0
                 for k in range(nt):
                     pot += ut[k] * work_t[k]

@@ -527,7 +527,7 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
     iparam = np.array([solver.max_contact_iterations, dec, windows[0], windows[1], windows[2], band,
                        int(want_energy), int(spec.track.rail_damping > 0), int(model.wheels.saturate), CAR_DOFS],
                       dtype=np.int64)
-    spring_k, spring_c = track.spring_values(start.fields)
+    springs = track.spring_groups(start.fields)
     u32 = np.uint32
     f0, f1, f2 = start.factors
     v_m, v_c, v_k = (model.vehicle_csr[name] for name in ("mass", "damping", "stiffness"))
@@ -536,9 +536,8 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
     offsets = np.asarray(track.offsets, dtype=np.int64)
     args_track = (track.beam_dof0.astype(u32), track.beam_stiffness, track.beam_damping, track.beam_mass,
                   track.torsion_dof.astype(u32), track.torsion_stiffness, track.torsion_damping, track.torsion_mass,
-                  track.spring_idx.astype(u32), track.spring_coef, spring_k, spring_c,
-                  track.lumped_mass_dofs.astype(u32), track.lumped_mass, track.sv_w, track.sl_v, track.a_w, offsets,
-                  f0.rows, f0.cols, f0.inv_d, f1.rows, f1.cols, f1.inv_d, f2.rows, f2.cols, f2.inv_d)
+                  *springs, track.lumped_mass_dofs.astype(u32), track.lumped_mass, track.sv_w, track.sl_v, track.a_w, offsets,
+                  f0.rows, f0.inv_d, f1.rows, f1.inv_d, f2.rows, f2.inv_d)
     args_vehicle = (*v_m, *v_c, *v_k, model.car_inverse, model.car_dof0, model.wheelset_compliance,
                     model.wheelset_dofs, model.wheelset_car, model.wheelset_x0, wp, model.q_static)
 

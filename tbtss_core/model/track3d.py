@@ -304,7 +304,7 @@ class Track3DModel(FieldsAlongTrack):
                 c_factor.append(2.0 * cx)
                 sleeper.append(max(i, 0))
                 system.append(systems.pop())
-        # sorted by the number of entries (the kernel loops over 1-, 2- and 3/4-entry springs apart)
+        # sorted by the number of entries (``spring_groups`` hands the kernel each group apart)
         order = np.argsort([sum(1 for c in row if c != 0.0) for row in coef], kind="stable")
         idx, coef = [idx[i] for i in order], [coef[i] for i in order]
         k_field, k_factor = [k_field[i] for i in order], [k_factor[i] for i in order]
@@ -377,6 +377,27 @@ class Track3DModel(FieldsAlongTrack):
         c = np.where(self._c_field >= 0, self._c_factor * table[np.maximum(self._c_field, 0), self._spring_sleeper],
                      self._c_factor)
         return k, c
+
+    def spring_groups(self, fields: Mapping[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+        """The springs for the compiled loop, by their number of entries (compact storage).
+
+        Returns
+        -------
+        tuple
+            (s1_i, s1_k, s1_c) one-DOF springs (the coefficient² folded into k and c),
+            (s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c) two-DOF springs,
+            (s4_i, s4_coef, s4_k, s4_c) three- and four-DOF springs; indices uint32.
+        """
+        k, c = self.spring_values(fields)
+        count = (self.spring_coef != 0.0).sum(axis=1)
+        one, two, more = count == 1, count == 2, count > 2
+        u32 = np.uint32
+        c0 = self.spring_coef[one, 0] ** 2
+        return (self.spring_idx[one, 0].astype(u32), k[one] * c0, c[one] * c0,
+                self.spring_idx[two, 0].astype(u32), self.spring_idx[two, 1].astype(u32),
+                self.spring_coef[two, 0].copy(), self.spring_coef[two, 1].copy(), k[two], c[two],
+                np.ascontiguousarray(self.spring_idx[more].astype(u32)), np.ascontiguousarray(self.spring_coef[more]),
+                k[more], c[more])
 
     def matrices(self, fields: Mapping[str, np.ndarray]) -> list[dict[str, np.ndarray]]:
         """CSR values of M, C, K of each system (on ``patterns[s]``) for per-sleeper fields."""
