@@ -137,3 +137,14 @@ def test_work_equals_stored_plus_dissipated_energy(irregularity, saturation):
         for term, sign in (("hertz", 1), ("dissipated", 1), ("gravity_work", -1), ("kinetic", 1), ("creep_work", -1)):
             broken = error - sign * (e[term] - e[term][0])
             assert np.abs(broken).max() > 20 * np.abs(error).max(), term
+
+
+@pytest.mark.parametrize("scheme", ["hht", "generalised-alpha"])
+def test_dissipative_schemes_agree_with_newmark_on_displacements(scheme):
+    record = {"record": ["car1.body.y", "car1.wheelset1.y", "rail.left.z@x=5", "rail.right.y@x=5"]}
+    newmark = simulate(spec3(output=record))
+    other = simulate(spec3(output=record, solver={"scheme": scheme}))
+    scale = np.abs(newmark.displacement).max(axis=0)
+    assert (np.abs(other.displacement - newmark.displacement).max(axis=0) / scale).max() < 0.01
+    # the numerical damping removes the undamped element modes from the rail acceleration
+    assert np.abs(other.acceleration[:, 2]).max() < np.abs(newmark.acceleration[:, 2]).max()

@@ -344,9 +344,9 @@ def rows_at(model: Model3D, x_wheels: np.ndarray, z_irr: np.ndarray, y_irr: np.n
     n = track.n_dof + model.vehicle.n_dof
     rail_w, rail_y = [], []
     for j, x in enumerate(x_wheels):
-        bw, by = track.physical_rail_vectors(float(x), wheels.side[j], slope)
-        rail_w.append(np.concatenate([bw, np.zeros(model.vehicle.n_dof)]))
-        rail_y.append(np.concatenate([by, np.zeros(model.vehicle.n_dof)]))
+        bw, by = track.sparse_rail_vectors(float(x), wheels.side[j], slope)
+        rail_w.append(bw)
+        rail_y.append(by)
     ws = model.wheelset_dofs + track.n_dof
     rows = contact_rows(wheels, model.spec.speed, n, ws, rail_w, rail_y, z_irr, y_irr)
     if not slope:

@@ -460,18 +460,28 @@ class Track3DModel(FieldsAlongTrack):
                         np.concatenate([h, -head * lin]))
         return out
 
-    def physical_rail_vectors(self, x: float, side: float, slope: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Dense vectors b_w, b_y (shape (n_dof,)) of the rail on ``side`` (+1 left, −1 right) at x.
+    def sparse_rail_vectors(self, x: float, side: float, slope: bool = False
+                            ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """b_w and b_y of the rail on ``side`` (+1 left, −1 right) at x as (indices, values).
 
-        b_wᵀu is that rail's deflection under x, b_yᵀu its head's lateral displacement.
+        b_wᵀu is that rail's deflection under x, b_yᵀu its head's lateral displacement (with
+        ``slope``, their x-derivatives).
         """
         vec = self.rail_vectors(x, slope)
-        bw = np.zeros(self.n_dof)
-        by = np.zeros(self.n_dof)
-        for key, target, factor in (("Sv_w", bw, 1.0), ("A_w", bw, side), ("Sl_y", by, side), ("A_y", by, 1.0)):
-            dofs, weights = vec[key]
-            np.add.at(target, dofs, SQRT_HALF * factor * weights)
+        bw = (np.concatenate([vec["Sv_w"][0], vec["A_w"][0]]),
+              SQRT_HALF * np.concatenate([vec["Sv_w"][1], side * vec["A_w"][1]]))
+        by = (np.concatenate([vec["Sl_y"][0], vec["A_y"][0]]),
+              SQRT_HALF * np.concatenate([side * vec["Sl_y"][1], vec["A_y"][1]]))
         return bw, by
+
+    def physical_rail_vectors(self, x: float, side: float, slope: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Dense vectors b_w, b_y (shape (n_dof,)) of :meth:`sparse_rail_vectors`."""
+        out = []
+        for dofs, weights in self.sparse_rail_vectors(x, side, slope):
+            dense = np.zeros(self.n_dof)
+            np.add.at(dense, dofs, weights)
+            out.append(dense)
+        return out[0], out[1]
 
     def locate(self, name: str) -> tuple[str, np.ndarray, np.ndarray, float]:
         """Resolve a 3D track DOF request such as ``'rail.left.y@x=37.5'`` or ``'sleeper.rx@x=20'``.

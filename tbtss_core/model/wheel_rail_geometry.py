@@ -103,8 +103,19 @@ class ContactRows:
     load: sp.csr_matrix
 
 
+SparseVector = tuple[np.ndarray, np.ndarray]  # (indices, values) over the state
+
+
+def _combine(*terms: tuple[float, SparseVector]) -> SparseVector:
+    """Σ factor·vector of sparse vectors (duplicates summed later by the sparse matrix)."""
+    idx = [np.asarray(v[0], dtype=np.int64) for _, v in terms]
+    val = [factor * np.asarray(v[1], dtype=float) for factor, v in terms]
+    return (np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64),
+            np.concatenate(val) if val else np.zeros(0))
+
+
 def contact_rows(wheels: WheelParameters, speed: float, n: int, wheelset_dofs: np.ndarray,
-                 rail_w: list[np.ndarray] | None, rail_y: list[np.ndarray] | None,
+                 rail_w: list[SparseVector] | None, rail_y: list[SparseVector] | None,
                  z_irr: np.ndarray | None = None, y_irr: np.ndarray | None = None) -> ContactRows:
     """Build the observation rows of every wheel.
 
@@ -117,9 +128,9 @@ def contact_rows(wheels: WheelParameters, speed: float, n: int, wheelset_dofs: n
         Size of the state vector.
     wheelset_dofs : ndarray of int, shape (n_ws, 5)
         State indices of each wheelset's (x, y, z, rx, rz).
-    rail_w, rail_y : list of dense ndarray (n,), one per wheel, or None
-        b_w (deflection) and b_y (head lateral) vectors of each wheel's rail at its x; None for a
-        rigid track.
+    rail_w, rail_y : list of (indices, values), one per wheel, or None
+        Sparse b_w (deflection) and b_y (head lateral) vectors of each wheel's rail at its x; None
+        for a rigid track.
     z_irr, y_irr : ndarray, shape (n_w,), optional
         Irregularity of each wheel's rail at this time.
 
@@ -128,49 +139,54 @@ def contact_rows(wheels: WheelParameters, speed: float, n: int, wheelset_dofs: n
     ContactRows
     """
     nw = wheels.n_wheels
-    u_rows = np.zeros((5 * nw, n))
-    v_rows = np.zeros((5 * nw, n))
-    load = np.zeros((n, 4 * nw))
     offset = np.zeros(5 * nw)
     z_irr = np.zeros(nw) if z_irr is None else z_irr
     y_irr = np.zeros(nw) if y_irr is None else y_irr
     t0, lam = wheels.tan_angle, wheels.conicity
-    dy_rows = np.zeros((nw, n))
+    empty: SparseVector = (np.zeros(0, dtype=np.int64), np.zeros(0))
+    u_rows: list[SparseVector] = [empty] * (5 * nw)
+    v_rows: list[SparseVector] = [empty] * (5 * nw)
+    loads: list[SparseVector] = [empty] * (4 * nw)
+    relative = []
     for j in range(nw):
-        k = j // 2
-        dx, dy, dz, drx, drz = wheelset_dofs[k]
+        dx, dy, dz, drx, drz = wheelset_dofs[j // 2]
         s, b0, r0 = wheels.side[j], wheels.b0[j], wheels.r0[j]
-        z_wc = np.zeros(n)
-        z_wc[dz] = 1.0
-        z_wc[drx] += s * b0
-        y_wc = np.zeros(n)
-        y_wc[dy] = 1.0
-        y_wc[drx] += r0
-        r_w = rail_w[j] if rail_w is not None else np.zeros(n)
-        r_y = rail_y[j] if rail_y is not None else np.zeros(n)
-        lv = np.zeros(n)
-        lv[dx] = 1.0
-        lv[drz] += -s * b0
-        psi = np.zeros(n)
-        psi[drz] = 1.0
-        dy_rows[j] = y_wc - r_y
-        u_rows[5 * j] = r_w - z_wc + s * t0 * (y_wc - r_y)
+        z_wc = (np.array([dz, drx]), np.array([1.0, s * b0]))
+        y_wc = (np.array([dy, drx]), np.array([1.0, r0]))
+        lv = (np.array([dx, drz]), np.array([1.0, -s * b0]))
+        psi = (np.array([drz]), np.array([1.0]))
+        r_w = rail_w[j] if rail_w is not None else empty
+        r_y = rail_y[j] if rail_y is not None else empty
+        dy_row = _combine((1.0, y_wc), (-1.0, r_y))
+        relative.append(dy_row)
+        u_rows[5 * j] = _combine((1.0, r_w), (-1.0, z_wc), (s * t0, dy_row))
         offset[5 * j] = wheels.delta0[j] + z_irr[j] - s * t0 * y_irr[j]
-        u_rows[5 * j + 1] = y_wc - r_y
+        u_rows[5 * j + 1] = dy_row
         offset[5 * j + 1] = -y_irr[j]
-        v_rows[5 * j + 2] = lv / speed
-        v_rows[5 * j + 3] = (y_wc - r_y) / speed
-        u_rows[5 * j + 3] = -psi
-        v_rows[5 * j + 4] = psi / speed
-        u_rows[5 * j + 4] = -wheels.kappa[j] / r0 * (y_wc - r_y)
+        v_rows[5 * j + 2] = _combine((1.0 / speed, lv))
+        v_rows[5 * j + 3] = _combine((1.0 / speed, dy_row))
+        u_rows[5 * j + 3] = _combine((-1.0, psi))
+        v_rows[5 * j + 4] = _combine((1.0 / speed, psi))
+        u_rows[5 * j + 4] = _combine((-wheels.kappa[j] / r0, dy_row))
         offset[5 * j + 4] = wheels.kappa[j] / r0 * y_irr[j]
-        load[:, 4 * j] = z_wc - r_w
-        load[:, 4 * j + 1] = lv
-        load[:, 4 * j + 2] = r_y - y_wc
-        load[:, 4 * j + 3] = psi
+        loads[4 * j] = _combine((1.0, z_wc), (-1.0, r_w))
+        loads[4 * j + 1] = lv
+        loads[4 * j + 2] = _combine((1.0, r_y), (-1.0, y_wc))
+        loads[4 * j + 3] = psi
     for j in range(nw):
         partner = j + 1 if j % 2 == 0 else j - 1
         s, r0 = wheels.side[j], wheels.r0[j]
-        u_rows[5 * j + 2] = -s * lam / (2 * r0) * (dy_rows[j] + dy_rows[partner])
+        factor = -s * lam / (2 * r0)
+        u_rows[5 * j + 2] = _combine((factor, relative[j]), (factor, relative[partner]))
         offset[5 * j + 2] = s * lam / (2 * r0) * (y_irr[j] + y_irr[partner])
-    return ContactRows(sp.csr_matrix(u_rows), sp.csr_matrix(v_rows), offset, sp.csr_matrix(load))
+
+    def matrix(rows: list[SparseVector], shape: tuple[int, int], transpose: bool = False) -> sp.csr_matrix:
+        r = np.concatenate([np.full(v[0].size, k) for k, v in enumerate(rows)])
+        c = np.concatenate([v[0] for v in rows])
+        d = np.concatenate([v[1] for v in rows])
+        if transpose:
+            r, c = c, r
+        return sp.csr_matrix((d, (r, c)), shape=shape)
+
+    return ContactRows(matrix(u_rows, (5 * nw, n)), matrix(v_rows, (5 * nw, n)), offset,
+                       matrix(loads, (n, 4 * nw), transpose=True))
