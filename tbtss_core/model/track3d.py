@@ -321,9 +321,7 @@ class Track3DModel(FieldsAlongTrack):
 
     def _make_patterns(self) -> None:
         """Fixed sparse patterns of M, C, K per system (values assembled by ``matrices``)."""
-        n_nodes = self.layout.n_rail_nodes
         self.patterns = []
-        self._beam_rows = []
         for sys_index in range(3):
             lo, hi = self.offsets[sys_index], self.offsets[sys_index + 1]
             beam_rows, beam_cols, beam_groups = [], [], []
@@ -356,7 +354,6 @@ class Track3DModel(FieldsAlongTrack):
             stiff = SparsePattern(np.concatenate([er, s_rows]), np.concatenate([ec, s_cols]), n)
             self.patterns.append({"mass": mass, "stiffness": stiff, "damping": stiff, "springs": springs,
                                   "lumped": lumped, "groups": beam_groups, "n": n})
-        del n_nodes
 
     def _absorbing_depth(self, x: np.ndarray, lengths: tuple[float, float]) -> np.ndarray:
         lay = self.layout
