@@ -148,3 +148,21 @@ def test_dissipative_schemes_agree_with_newmark_on_displacements(scheme):
     assert (np.abs(other.displacement - newmark.displacement).max(axis=0) / scale).max() < 0.01
     # the numerical damping removes the undamped element modes from the rail acceleration
     assert np.abs(other.acceleration[:, 2]).max() < np.abs(newmark.acceleration[:, 2]).max()
+
+
+def test_loss_of_contact_gives_zero_forces_and_the_run_goes_on():
+    x = np.linspace(-100.0, 100.0, 20001)
+    dip = np.where((x > 5.0) & (x < 5.6), -5e-3 * np.sin(np.pi * (x - 5.0) / 0.6) ** 2, 0.0)  # a 5 mm dip
+    result = simulate(spec3(irregularity={"spectrum": "measured", "measured_x": x.tolist(), "measured_z": dip.tolist(),
+                                          "measured_alignment": (0.2 * dip).tolist()},
+                            output={"record": ["car1.wheelset1.y"]}))
+    normal = result.response("wheel_rail_force:car1.wheelset1.left")
+    flying = np.flatnonzero(normal == 0.0)
+    assert flying.size > 10  # the wheels fly over the dip
+    # off the rail a wheel carries no force at all: no creep, no normal-force component
+    assert np.all(result.response("lateral_force:car1.wheelset1.left")[flying] == 0.0)
+    assert np.all(result.response("derailment_coefficient:car1.wheelset1.left")[flying] == 0.0)
+    assert np.all(result.response("unloading_ratio:car1.wheelset1.left")[flying] == 1.0)
+    assert normal[flying[-1] + 1:].min() > 0  # and back on the rail for the rest of the run
+    assert normal.max() > 2 * result.metadata["static_wheel_loads"]["car1.wheelset1.left"]  # the landing
+    assert result.metadata["contact_iterations_max"] <= 12

@@ -330,6 +330,51 @@ def _solve_small(a, b, n):
 
 
 @njit(cache=True)
+def _lu_factor(a, piv, n):
+    """LU with partial pivoting in place (a ← L\\U, unit L below the diagonal; piv the row swaps)."""
+    for k in range(n):
+        p = k
+        big = abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                big = abs(a[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                tmp = a[k, j]
+                a[k, j] = a[p, j]
+                a[p, j] = tmp
+        for i in range(k + 1, n):
+            a[i, k] /= a[k, k]
+            fac = a[i, k]
+            if fac != 0.0:
+                for j in range(k + 1, n):
+                    a[i, j] -= fac * a[k, j]
+
+
+@njit(cache=True)
+def _lu_solve(a, piv, b, n):
+    """Solve with the factors of :func:`_lu_factor` (b ← x)."""
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for k in range(n):
+        s = b[k]
+        for j in range(k):
+            s -= a[k, j] * b[j]
+        b[k] = s
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for j in range(k + 1, n):
+            s -= a[k, j] * b[j]
+        b[k] = s / a[k, k]
+
+
+@njit(cache=True)
 def _window_dot(za, sa, la, zb, sb, lb):
     """Σ za[k]·zb[k + sa − sb] over the overlap of two windows starting at DOFs sa and sb."""
     off = sa - sb
@@ -509,7 +554,8 @@ def integrate_3d(step_begin, step_end, coef, iparam,
     ftrial = np.zeros((nw, 4))
     res = np.zeros(nw * 4)
     D = np.zeros((nws, 10, 8))
-    Jb = np.zeros((8, 8))
+    lu = np.zeros((nws, 8, 8))
+    piv = np.zeros((nws, 8), dtype=np.int64)
     rb = np.zeros(8)
     f8 = np.zeros(8)
     q5 = np.zeros(5)
@@ -684,6 +730,8 @@ def integrate_3d(step_begin, step_end, coef, iparam,
         # 5. Newton on the contact forces
         converged = False
         it = 0
+        refresh = True
+        previous_step = np.inf
         while it < max_iter:
             it += 1
             # generalised forces per wheelset and rail loads per wheelset
@@ -766,20 +814,26 @@ def integrate_3d(step_begin, step_end, coef, iparam,
                                  ftrial[j], fj[j])
                     for m in range(4):
                         res[4 * j + m] = force[j, m] - ftrial[j, m]
-            # per wheelset: J = I − Φ'·D (8 × 8), update
+            # per wheelset: J = I − Φ'·D (8 × 8), factorised at the first iteration and again only
+            # when the iteration slows down (simplified Newton: Φ' hardly changes within a step)
             for k in range(nws):
+                if refresh:
+                    jb = lu[k]
+                    for a in range(8):
+                        w = a // 4
+                        j = 2 * k + w
+                        ra = a - 4 * w
+                        for b in range(8):
+                            s = 0.0
+                            for m in range(5):
+                                s += fj[j, ra, m] * D[k, 5 * w + m, b]
+                            jb[a, b] = -s
+                        jb[a, a] += 1.0
+                    _lu_factor(jb, piv[k], 8)
                 for a in range(8):
                     w = a // 4
-                    j = 2 * k + w
-                    ra = a - 4 * w
-                    for b in range(8):
-                        s = 0.0
-                        for m in range(5):
-                            s += fj[j, ra, m] * D[k, 5 * w + m, b]
-                        Jb[a, b] = -s
-                    Jb[a, a] += 1.0
-                    rb[a] = -res[4 * j + ra]
-                _solve_small(Jb, rb, 8)
+                    rb[a] = -res[4 * (2 * k + w) + a - 4 * w]
+                _lu_solve(lu[k], piv[k], rb, 8)
                 for a in range(8):
                     w = a // 4
                     j = 2 * k + w
@@ -796,6 +850,8 @@ def integrate_3d(step_begin, step_end, coef, iparam,
             if step_max <= tol:
                 converged = True
                 break
+            refresh = step_max > 1e-3 * previous_step
+            previous_step = step_max
         stats[0] += it
         if it > stats[1]:
             stats[1] = it
