@@ -429,7 +429,7 @@ class SimulationSpec(BaseModel):
         "vertical", description="'vertical': the vertical-plane model (one rail of a symmetric half-track, or both "
         "lumped); '3d': both rails in vertical and lateral bending and torsion, 38-DOF cars, Kalker creep.")
     train: TrainSpec = Field(..., description="The train (or moving loads).")
-    speed_kmh: float = Field(..., gt=0, le=1000, description="Constant speed, km/h.")
+    speed_kmh: float = Field(..., ge=1.0, le=1000, description="Constant speed, km/h; at least 1 km/h (a slower run is a static problem, and its duration, track length / speed, grows without bound).")
     track: TrackSpec = Field(default_factory=TrackSpec)
     irregularity: IrregularitySpec = Field(default_factory=IrregularitySpec)
     contact: ContactSpec = Field(default_factory=ContactSpec)

@@ -38,6 +38,8 @@ def test_car_overrides_replace_only_the_named_value():
     ({"train": {"cars": [{"preset": "ice-99"}]}}, "preset"),
     ({"train": "3X"}, "formation"),
     ({"speed_kmh": 0.0}, "speed_kmh"),
+    ({"speed_kmh": 5e-324}, "speed_kmh"),  # positive, but speed_kmh / 3.6 underflows to 0
+    ({"speed_kmh": 0.5}, "speed_kmh"),
     ({"solver": {"dt": 5e-3}}, "dt"),
     ({"solver": {"scheme": "euler"}}, "scheme"),
     ({"output": {"record": ["rail.q@x=3"]}}, "record"),

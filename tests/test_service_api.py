@@ -292,6 +292,8 @@ def test_invalid_specs_are_refused_with_every_problem_and_its_path_and_nothing_i
     # several problems at once, each with its own path
     paths = refused({**spec, "colour": "red", "speed_kmh": -5})
     assert {"colour", "speed_kmh"} <= set(paths), paths
+    # positive but subnormal: speed_kmh / 3.6 underflows to zero (found by schemathesis)
+    assert "speed_kmh" in refused({**spec, "speed_kmh": 5e-324})
     assert "design" in refused({**spec, "analysis": "pdem", "random_parameters": PAD})
     # two responses at the same pad: found by the model check, still before anything is created
     assert "responses" in refused({**spec, "responses": ["displacement:rail.z@x=37.5", "displacement:rail.z@x=37.52"]})
