@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from workers import runner, store
-from workers.study_spec import StudySpec, response_units, validate_spec
+from workers.study_spec import WHEEL_VARIABLES, StudySpec, response_units, validate_spec
 
 #: Where the statistics over time of each analysis live (the first is the default source).
 STATISTICS_GROUPS = runner.STATISTICS_SOURCES
@@ -104,7 +104,7 @@ class StoredStudy:
         from workers.study_spec import parse_response
 
         variable, target = parse_response(self.responses[index])
-        if variable == "wheel_rail_force":
+        if variable in WHEEL_VARIABLES:
             return variable, self.spec.recorded_wheels().index(target)
         labels = list(store.read_array(self.path, "points", "dof"))
         return variable, labels.index(target)

@@ -32,11 +32,12 @@ from tbtss_core.probability import (
 )
 from workers import store
 from workers.context import Layout, StopCheck, StudyContext, TaskSpec, layout_for
-from workers.study_spec import StudySpec, response_units
+from workers.study_spec import WHEEL_VARIABLES, StudySpec, response_units
 
 #: For a response VARIABLE, the stored variable that is its time derivative Ż (None: PDEM takes the
 #: exact step mean (z_{k+1} − z_k)/Δt instead of a numerical derivative).
-RATE_OF = {"displacement": "velocity", "velocity": "acceleration", "acceleration": None, "wheel_rail_force": None}
+RATE_OF = {"displacement": "velocity", "velocity": "acceleration", "acceleration": None,
+           **dict.fromkeys(WHEEL_VARIABLES)}
 
 
 # --------------------------------------------------------------------------- plan

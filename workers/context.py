@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from tbtss_core import Model, SimulationSpec, build_model
-from workers.study_spec import StudySpec, parse_response, validate_spec
+from workers.study_spec import VARIABLES, WHEEL_VARIABLES, StudySpec, parse_response, validate_spec
 
 #: Models kept per worker process (a model holds its irregularity under every wheel at every step).
 MODEL_CACHE_SIZE = 2
@@ -124,7 +124,7 @@ class Layout:
     @cached_property
     def dofs(self) -> list[str]:
         """Resolved names of the recorded DOFs the responses need (store ``dof`` coordinate)."""
-        if not any(v != "wheel_rail_force" for v in self.spec.variables()):
+        if not any(v not in WHEEL_VARIABLES for v in self.spec.variables()):
             return []
         return [self.model.requested_names[d] for d in self.spec.recorded_dofs()]
 
@@ -164,12 +164,12 @@ class Layout:
             named.add("velocity")
         if "velocity" in named:
             named.add("acceleration")
-        return [v for v in ("displacement", "velocity", "acceleration", "wheel_rail_force") if v in named]
+        return [v for v in VARIABLES if v in named]
 
     def response_index(self, response: str) -> tuple[str, int]:
         """(variable, index along dof or wheel) of a stored response name."""
         variable, target = parse_response(response)
-        if variable == "wheel_rail_force":
+        if variable in WHEEL_VARIABLES:
             return variable, self.wheels.index(target)
         return variable, self.dofs.index(target)
 
@@ -180,7 +180,7 @@ def layout_for(spec: StudySpec, *, full_rate: bool | None = None) -> Layout:
     mapping = {}
     for name in spec.responses:
         variable, target = parse_response(name)
-        resolved = target if variable == "wheel_rail_force" else model.requested_names[target]
+        resolved = target if variable in WHEEL_VARIABLES else model.requested_names[target]
         mapping[name] = f"{variable}:{resolved}"
     if len(set(mapping.values())) != len(mapping):
         clash = [name for name in mapping if list(mapping.values()).count(mapping[name]) > 1]

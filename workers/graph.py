@@ -42,7 +42,7 @@ from workers.context import (  # noqa: F401 - re-exported: the graph's public na
     cancel_event_name,
     layout_for,
 )
-from workers.study_spec import StudySpec, response_units, validate_spec
+from workers.study_spec import VARIABLE_UNITS, WHEEL_VARIABLES, StudySpec, response_units, validate_spec
 
 
 # --------------------------------------------------------------------------- point sets
@@ -119,6 +119,9 @@ _VARIABLE_LONG_NAMES = {
     "velocity": "velocity of the recorded DOF, positive up",
     "acceleration": "acceleration of the recorded DOF, positive up",
     "wheel_rail_force": "wheel-rail contact force, compression positive",
+    "lateral_force": "lateral wheel-rail force on the rail, positive outwards (spreading the gauge)",
+    "derailment_coefficient": "derailment coefficient Q/P (lateral over normal force; 0 while the wheel is off the rail)",
+    "unloading_ratio": "wheel unloading ratio (P_static - P)/P_static",
 }
 
 
@@ -126,7 +129,8 @@ def _dof_units(dofs: list[str], variable: str) -> str:
     units = {response_units(f"{variable}:{d}") for d in dofs}
     if len(units) == 1:
         return units.pop()
-    return " or ".join(sorted(units)) + " (per DOF: rad-based for .pitch DOFs; dof_units gives each displacement unit)"
+    return " or ".join(sorted(units)) + (" (per DOF: rad-based for rotations .pitch, .rx, .rz; dof_units gives each "
+                                         "displacement unit)")
 
 
 def _history_template(layout: Layout, group: PointGroup, time: np.ndarray, variables: list[str],
@@ -136,10 +140,10 @@ def _history_template(layout: Layout, group: PointGroup, time: np.ndarray, varia
     n = group.n
     data: dict[str, Any] = {}
     for variable in variables:
-        if variable == "wheel_rail_force":
+        if variable in WHEEL_VARIABLES:
             if not layout.wheels:
                 continue
-            shape, dims, units = (n, time.size, len(layout.wheels)), ("point", "time", "wheel"), "N"
+            shape, dims, units = (n, time.size, len(layout.wheels)), ("point", "time", "wheel"), VARIABLE_UNITS[variable]
             chunks = (chunk_points, time.size, dof_chunk or len(layout.wheels))
         else:
             shape, dims = (n, time.size, len(layout.dofs)), ("point", "time", "dof")
@@ -262,12 +266,11 @@ def simulate_task(ctx: StudyContext, group: str, start: int, stop: int, *_after:
     should_stop = StopCheck(ctx.study_id, ctx.run_token)
     count = stop - start
     dof_index = [layout.model.record_names.index(d) for d in layout.dofs]
-    wheel_index = [layout.model.wheel_names.index(w) for w in layout.wheels]
     n_disp, n_full = layout.display_time.size, layout.full_time.size
     variables = spec.variables()
-    display = {v: np.full((count, n_disp, len(layout.wheels) if v == "wheel_rail_force" else len(layout.dofs)),
+    display = {v: np.full((count, n_disp, len(layout.wheels) if v in WHEEL_VARIABLES else len(layout.dofs)),
                           np.nan) for v in variables}
-    full = {v: np.full((count, n_full, len(layout.wheels) if v == "wheel_rail_force" else len(layout.dofs)), np.nan)
+    full = {v: np.full((count, n_full, len(layout.wheels) if v in WHEEL_VARIABLES else len(layout.dofs)), np.nan)
             for v in layout.full_rate_variables()} if full_rate else {}
     new_status = np.zeros(count, dtype=np.int8)
     failure_time = np.full(count, np.nan)
@@ -298,9 +301,9 @@ def simulate_task(ctx: StudyContext, group: str, start: int, stop: int, *_after:
         # decimation-th sample: the steps the core itself would have recorded
         stride = layout.decimation if full_rate else 1
         for variable in display:
-            display[variable][k] = _select(result, variable, dof_index, wheel_index)[::stride]
+            display[variable][k] = _select(result, variable, dof_index, layout.wheels)[::stride]
         for variable in full:
-            full[variable][k] = _select(result, variable, dof_index, wheel_index)
+            full[variable][k] = _select(result, variable, dof_index, layout.wheels)
         new_status[k] = store.STATUS_OK
         out["completed"].append(q)
     region = {"point": slice(start, stop)}
@@ -317,16 +320,17 @@ def simulate_task(ctx: StudyContext, group: str, start: int, stop: int, *_after:
     return out
 
 
-def _select(result, variable: str, dof_index: list[int], wheel_index: list[int]) -> np.ndarray:
-    if variable == "wheel_rail_force":
-        return result.wheel_rail_force[:, wheel_index]
+def _select(result, variable: str, dof_index: list[int], wheels: list[str]) -> np.ndarray:
+    if variable in WHEEL_VARIABLES:
+        # the core derives Q/P and ΔP/P from the forces; one way to compute them
+        return np.stack([result.response(f"{variable}:{wheel}") for wheel in wheels], axis=1)
     return getattr(result, variable)[:, dof_index]
 
 
 def _write_histories(path: Path, group: str, arrays: dict[str, np.ndarray], layout: Layout, region: dict) -> None:
     variables = {}
     for variable, values in arrays.items():
-        if variable == "wheel_rail_force":
+        if variable in WHEEL_VARIABLES:
             if not layout.wheels:
                 continue
             variables[variable] = (("point", "time", "wheel"), values)

@@ -24,7 +24,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from tbtss_core.dynamics.result import RESPONSE_VARIABLES
+from tbtss_core.dynamics.result import RESPONSE_VARIABLES, WHEEL_VARIABLES_3D
 from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters
 from tbtss_core.probability.design import DesignMethod
 from tbtss_core.probability.pdem import DEFAULT_CELLS_PER_STD, Limiter, Stepping
@@ -41,12 +41,19 @@ from tbtss_core.spec import (
 
 _STRICT = ConfigDict(extra="forbid")
 
-#: Variables a response may name (the core's recorded variables and the wheel–rail force).
-VARIABLES = (*RESPONSE_VARIABLES, "wheel_rail_force")
-#: SI unit of each variable (rotational DOFs ``.pitch`` use rad, rad/s, rad/s²).
-VARIABLE_UNITS = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2", "wheel_rail_force": "N"}
+#: Per-wheel variables (stored along ``wheel``): the normal force, and in 3D the lateral force,
+#: the derailment coefficient Q/P and the unloading ratio ΔP/P.
+WHEEL_VARIABLES = ("wheel_rail_force", *WHEEL_VARIABLES_3D)
+#: Variables a response may name (the core's recorded variables and the per-wheel ones).
+VARIABLES = (*RESPONSE_VARIABLES, *WHEEL_VARIABLES)
+#: SI unit of each variable (rotational DOFs ``.pitch``, ``.rx``, ``.rz`` use rad, rad/s, rad/s²).
+VARIABLE_UNITS = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2", "wheel_rail_force": "N",
+                  "lateral_force": "N", "derailment_coefficient": "1", "unloading_ratio": "1"}
 ROTATION_UNITS = {"displacement": "rad", "velocity": "rad/s", "acceleration": "rad/s^2"}
+#: DOF directions that are rotations: pitch, and in 3D roll (rx) and yaw (rz).
+ROTATION_DIRECTIONS = ("pitch", "rx", "rz")
 WHEEL_PATTERN = re.compile(r"^car(\d+)\.wheelset([1-4])$")
+WHEEL_PATTERN_3D = re.compile(r"^car(\d+)\.wheelset([1-4])\.(left|right)$")
 LOAD_PATTERN = re.compile(r"^load(\d+)$")
 NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9-]{0,39}$")
 
@@ -97,7 +104,8 @@ def parse_response(name: str) -> tuple[str, str]:
 def response_units(name: str) -> str:
     """SI unit of a response ``VARIABLE:DOF``."""
     variable, target = parse_response(name)
-    if target.endswith(".pitch"):
+    direction = target.partition("@")[0].rsplit(".", 1)[-1]
+    if variable in ROTATION_UNITS and direction in ROTATION_DIRECTIONS:
         return ROTATION_UNITS[variable]
     return VARIABLE_UNITS[variable]
 
@@ -216,6 +224,7 @@ class StudySpec(BaseModel):
     name: str = Field("study", description="Short name (lower-case letters, digits, '-'; ≤ 40), the study id's prefix.")
     description: str = Field("", max_length=2000, description="Free text kept with the study.")
     analysis: AnalysisKind = Field(..., description="What the study computes.")
+    model: Literal["vertical", "3d"] = _reused("model")
     train: TrainSpec = _reused("train")
     speed_kmh: float = _reused("speed_kmh")
     track: TrackSpec = _reused("track")
@@ -227,7 +236,8 @@ class StudySpec(BaseModel):
     responses: list[str] = Field(
         ..., min_length=1, max_length=64,
         description="Responses to keep and analyse, VARIABLE:DOF (contract.md), e.g. 'displacement:rail.z@x=37.5', "
-        "'acceleration:car1.body.z', 'wheel_rail_force:car1.wheelset1'.")
+        "'acceleration:car1.body.z', 'wheel_rail_force:car1.wheelset1'; in 3D also "
+        "'displacement:rail.left.y@x=37.5', 'derailment_coefficient:car1.wheelset1.left'.")
     random_parameters: RandomParameters | None = Field(
         None, description="The random track parameters (pdem, mcs, verification; the ranges and N of sensitivity). "
         "n_sections defaults to track.zone_sections.")
@@ -298,7 +308,9 @@ class StudySpec(BaseModel):
             return [Problem(where, str(error))]
         if variable not in VARIABLES:
             return [Problem(where, f"unknown variable {variable!r}; use one of {', '.join(VARIABLES)}")]
-        if variable == "wheel_rail_force":
+        if variable in WHEEL_VARIABLES_3D and self.model != "3d":
+            return [Problem(where, f"{variable!r} is a response of the 3D model; set model: '3d'")]
+        if variable in WHEEL_VARIABLES:
             return [Problem(where, msg) for msg in self._check_wheel(target)]
         try:
             SimulationSpec.model_validate({**base, "output": {"record": [target]}})
@@ -313,10 +325,18 @@ class StudySpec(BaseModel):
             if not match or not 1 <= int(match.group(1)) <= n:
                 return [f"{target!r} is not a load of this train (load1…load{n})"]
             return []
-        match = WHEEL_PATTERN.match(target)
+        if self.model == "3d":
+            match = WHEEL_PATTERN_3D.match(target)
+            if not match:
+                hint = f"; name the side: '{target}.left'" if WHEEL_PATTERN.match(target) else ""
+                return [f"{target!r} is not a wheel name of the 3D model such as 'car1.wheelset1.left'{hint}"]
+        else:
+            match = WHEEL_PATTERN.match(target)
+            if not match:
+                hint = ("; the vertical model has one wheel per wheelset: 'car1.wheelset1'"
+                        if WHEEL_PATTERN_3D.match(target) else "")
+                return [f"{target!r} is not a wheel name such as 'car1.wheelset1'{hint}"]
         n_cars = len(self.train.car_list())
-        if not match:
-            return [f"{target!r} is not a wheel name such as 'car1.wheelset1'"]
         if not 1 <= int(match.group(1)) <= n_cars:
             return [f"{target!r} names a car the train does not have ({n_cars} cars)"]
         return []
@@ -426,6 +446,7 @@ class StudySpec(BaseModel):
         if record is not None:
             output["record"] = record
         return {
+            "model": self.model,
             "train": self.train.model_dump(exclude_none=True),
             "speed_kmh": self.speed_kmh,
             "track": self.track.model_dump(exclude_none=True),
@@ -447,16 +468,16 @@ class StudySpec(BaseModel):
         dofs: list[str] = []
         for name in self.responses:
             variable, target = parse_response(name)
-            if variable != "wheel_rail_force" and target not in dofs:
+            if variable not in WHEEL_VARIABLES and target not in dofs:
                 dofs.append(target)
         return dofs
 
     def recorded_wheels(self) -> list[str]:
-        """The wheels named by wheel_rail_force responses, in first-mention order."""
+        """The wheels named by per-wheel responses (:data:`WHEEL_VARIABLES`), in first-mention order."""
         wheels: list[str] = []
         for name in self.responses:
             variable, target = parse_response(name)
-            if variable == "wheel_rail_force" and target not in wheels:
+            if variable in WHEEL_VARIABLES and target not in wheels:
                 wheels.append(target)
         return wheels
 
