@@ -25,6 +25,7 @@ import pytest
 import xarray as xr
 
 from workers import runner
+from workers.study_spec import WHEEL_VARIABLES
 
 ROOT = Path(__file__).resolve().parent.parent
 DASK = str(Path(sys.executable).parent / "dask")
@@ -196,7 +197,7 @@ def open_points(study: dict) -> xr.Dataset:
 
 def history(points: xr.Dataset, response: str, point: int) -> np.ndarray:
     variable, target = response.split(":", 1)
-    dim = "wheel" if variable == "wheel_rail_force" else "dof"
+    dim = "wheel" if variable in WHEEL_VARIABLES else "dof"
     return points[variable].isel(point=point).sel({dim: target}).values
 
 
@@ -251,6 +252,32 @@ def test_a_quick_study_runs_to_completion_with_its_summary_series_and_plots(api,
     for plot in plots.values():
         answer = api.http.get(plot["url"])
         assert answer.status_code == 200 and answer.headers["content-type"] == "image/png"
+        png_image(answer.content)
+
+
+def test_a_3d_study_runs_over_rest_with_its_3d_responses_and_plots(api, quick, small_study):
+    spec = small_study(name="small-3d", model="3d",
+                       responses=["displacement:rail.left.y@x=10", "acceleration:car1.body.y",
+                                  "lateral_force:car1.wheelset1.left", "derailment_coefficient:car1.wheelset1.left",
+                                  "unloading_ratio:car1.wheelset1.right"])
+    created = api.http.post("/studies", json=spec)
+    assert created.status_code == 202, created.text
+    study = api.wait_for(created.json()["id"], timeout=600)
+    assert study["status"] == "completed" and study["error"] is None, study
+    points = open_points(study)
+    assert list(points.wheel.values) == ["car1.wheelset1.left", "car1.wheelset1.right"]
+    # the series of Q/P over REST is the stored one
+    series = api.http.get(study["links"]["responses"]["derailment_coefficient:car1.wheelset1.left"]).json()
+    assert series["units"] == "1"
+    stored = history(points, "derailment_coefficient:car1.wheelset1.left", 0)
+    np.testing.assert_array_equal(series["mean"], stored)
+    lateral = history(points, "lateral_force:car1.wheelset1.left", 0)
+    assert np.abs(stored).max() > 0.01 and np.abs(lateral).max() > 1e3       # the irregular track steers
+    summary = api.http.get(f"/studies/{study['id']}/summary").json()["summary"]["responses"]
+    assert set(summary) == set(study["links"]["responses"])
+    for plot in study["links"]["plots"].values():
+        answer = api.http.get(plot["url"])
+        assert answer.status_code == 200
         png_image(answer.content)
 
 
