@@ -32,7 +32,7 @@ from numba import njit
 
 from tbtss_core.dynamics.banded import backward_rows_any, forward_any, forward_window_any
 from tbtss_core.dynamics.newmark import (MAX_DISPLACEMENT, NO_CONTACT_CONVERGENCE, NON_FINITE, OK, RUNAWAY_CONTACT,
-                                         RUNAWAY_DISPLACEMENT, _dot, _matvec_add, _quadratic)
+                                         RUNAWAY_DISPLACEMENT, _dot, _matvec_add, _quadratic, record)
 from tbtss_core.model.creep import wheel_forces
 
 SQRT_HALF = 0.7071067811865476
@@ -383,30 +383,6 @@ def _window_dot(za, sa, la, zb, sb, lb):
         return _dot(za, 0, zb, off, lim) if lim > 0 else 0.0
     lim = lb if lb < la + off else la + off
     return _dot(za, -off, zb, 0, lim) if lim > 0 else 0.0
-
-
-@njit(cache=True)
-def record_3d(row, rec_kind, rec_dofs, rec_w, ut, vt, at, uv, vv, av, out_u, out_v, out_a):
-    """Write the recorded DOFs (linear combinations of the state) into output row ``row``."""
-    for r in range(rec_kind.shape[0]):
-        su = 0.0
-        sv = 0.0
-        sa = 0.0
-        for q in range(rec_dofs.shape[1]):
-            w = rec_w[r, q]
-            if w != 0.0:
-                d = rec_dofs[r, q]
-                if rec_kind[r] == 0:
-                    su += w * ut[d]
-                    sv += w * vt[d]
-                    sa += w * at[d]
-                else:
-                    su += w * uv[d]
-                    sv += w * vv[d]
-                    sa += w * av[d]
-        out_u[row, r] = su
-        out_v[row, r] = sv
-        out_a[row, r] = sa
 
 
 @njit(cache=True)
@@ -978,7 +954,7 @@ def integrate_3d(step_begin, step_end, coef, iparam,
             energy_state[5] = creep_power
         if (n + 1) % dec == 0:
             row = (n + 1) // dec
-            record_3d(row, rec_kind, rec_dofs, rec_w, ut, vt, at, uv, vv, av, out_u, out_v, out_a)
+            record(row, rec_kind, rec_dofs, rec_w, ut, vt, at, uv, vv, av, out_u, out_v, out_a)
             for j in range(nw):
                 out_f[row, j, 0] = force[j, 0]
                 out_f[row, j, 1] = wp[j, 0] * force[j, 2]

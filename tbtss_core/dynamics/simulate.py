@@ -148,6 +148,42 @@ def _taper(travel: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (1 - np.cos(np.pi * s)), np.where(inside, 0.5 * np.pi / length * np.sin(np.pi * s), 0.0)
 
 
+def run_geometry(spec: SimulationSpec, wheel_x0: np.ndarray) -> tuple[int, TrackLayout, tuple[float, float]]:
+    """Steps of a run, the track it needs and the lengths of its absorbing end buffers.
+
+    The run ends when the last wheel has left the zone by ``end_after_zone`` (or at
+    ``solver.duration``); the track spans the run-in and run-out; each end buffer is as long as
+    the spec asks but never reaches the wheels (one sleeper bay clear), at the start or the end.
+
+    Parameters
+    ----------
+    spec : SimulationSpec
+    wheel_x0 : ndarray, shape (n_wheel,)
+        Wheel positions at t = 0, m from the start of the random zone.
+
+    Returns
+    -------
+    n_steps : int
+    layout : TrackLayout
+    absorbing : (float, float)
+        Absorbing lengths at the rear and front ends of the track, m.
+    """
+    track_spec, solver = spec.track, spec.solver
+    speed, dt = spec.speed, solver.dt
+    travel = track_spec.start_before_zone + track_spec.zone_length + track_spec.end_after_zone + spec.train.wheel_span()
+    n_steps = int(math.ceil(travel / (speed * dt) - 1e-9))
+    if solver.duration is not None:
+        n_steps = min(n_steps, int(round(solver.duration / dt)))
+    x_begin, x_end = -spec.run_in(), track_spec.zone_length + spec.run_out()
+    layout = TrackLayout.spanning(x_begin, x_end, track_spec.sleeper_spacing, track_spec.rail_elements_per_bay,
+                                  track_spec.section_length, track_spec.zone_sections)
+    rear_clear = wheel_x0.min() - layout.x_start
+    front_clear = layout.x_end - (wheel_x0.max() + speed * dt * n_steps)
+    absorbing = (max(0.0, min(track_spec.end_buffer, rear_clear - track_spec.sleeper_spacing)),
+                 max(0.0, min(track_spec.end_buffer, front_clear - track_spec.sleeper_spacing)))
+    return n_steps, layout, absorbing
+
+
 def build_model(spec: SimulationSpec) -> Model:
     """Build everything that does not depend on the random fields (pure; reusable across points).
 
@@ -167,7 +203,6 @@ def build_model(spec: SimulationSpec) -> Model:
         return build_model_3d(spec)
     track_spec, solver = spec.track, spec.solver
     speed, dt = spec.speed, solver.dt
-    span = spec.train.wheel_span()
 
     # ---------------------------------------------------------------- train
     if spec.train.moving_loads is not None:
@@ -189,19 +224,9 @@ def build_model(spec: SimulationSpec) -> Model:
         wheel_rel = vehicle.wheel_x0.copy()
     x_front0 = -track_spec.start_before_zone
     wheel_x0 = x_front0 + wheel_rel
-    travel = track_spec.start_before_zone + track_spec.zone_length + track_spec.end_after_zone + span
-    n_steps = int(math.ceil(travel / (speed * dt) - 1e-9))
-    if solver.duration is not None:
-        n_steps = min(n_steps, int(round(solver.duration / dt)))
+    n_steps, layout, absorbing = run_geometry(spec, wheel_x0)
 
     # ---------------------------------------------------------------- track
-    x_begin, x_end = -spec.run_in(), track_spec.zone_length + spec.run_out()
-    layout = TrackLayout.spanning(x_begin, x_end, track_spec.sleeper_spacing, track_spec.rail_elements_per_bay,
-                                  track_spec.section_length, track_spec.zone_sections)
-    rear_clear = wheel_x0.min() - layout.x_start
-    front_clear = layout.x_end - (wheel_x0.max() + speed * dt * n_steps)
-    absorbing = (max(0.0, min(track_spec.end_buffer, rear_clear - track_spec.sleeper_spacing)),
-                 max(0.0, min(track_spec.end_buffer, front_clear - track_spec.sleeper_spacing)))
     track = TrackModel(layout, track_spec.model_dump(), absorbing)
 
     # ---------------------------------------------------------- irregularity

@@ -21,11 +21,11 @@ from tbtss_core.dynamics import newmark, newmark3d
 from tbtss_core.dynamics.banded import FLUSH, BandedFactor, forward_window_any
 from tbtss_core.dynamics.result import SimulationCancelled, SimulationDiverged, SimulationResult
 from tbtss_core.dynamics.static3d import Static3DState, static_equilibrium_3d
+from tbtss_core.dynamics.simulate import run_geometry
 from tbtss_core.model.contact import static_compression
 from tbtss_core.model.creep import creep_coefficients
 from tbtss_core.model.irregularity import generate_irregularity
 from tbtss_core.model.sparse import lower_banded
-from tbtss_core.model.track import TrackLayout
 from tbtss_core.model.track3d import Track3DModel
 from tbtss_core.model.vehicle import VehicleModel, assemble_vehicle, car_description_3d
 from tbtss_core.model.wheel_rail_geometry import ContactRows, WheelParameters, contact_rows, forces_and_jacobian
@@ -178,7 +178,6 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
     """Build everything of a 3D run that does not depend on the random fields (pure; reusable)."""
     track_spec, solver, contact = spec.track, spec.solver, spec.contact
     speed, dt = spec.speed, solver.dt
-    span = spec.train.wheel_span()
     vehicle, wheels, wheel_names = _build_train(spec)
     nw = len(wheel_names)
     nws = nw // 2
@@ -189,18 +188,7 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
     x_front0 = -track_spec.start_before_zone
     wheel_x0 = x_front0 + vehicle.wheel_x0
     ws_x0 = wheel_x0[0::2].copy()
-    travel = track_spec.start_before_zone + track_spec.zone_length + track_spec.end_after_zone + span
-    n_steps = int(math.ceil(travel / (speed * dt) - 1e-9))
-    if solver.duration is not None:
-        n_steps = min(n_steps, int(round(solver.duration / dt)))
-
-    x_begin, x_end = -spec.run_in(), track_spec.zone_length + spec.run_out()
-    layout = TrackLayout.spanning(x_begin, x_end, track_spec.sleeper_spacing, track_spec.rail_elements_per_bay,
-                                  track_spec.section_length, track_spec.zone_sections)
-    rear_clear = wheel_x0.min() - layout.x_start
-    front_clear = layout.x_end - (wheel_x0.max() + speed * dt * n_steps)
-    absorbing = (max(0.0, min(track_spec.end_buffer, rear_clear - track_spec.sleeper_spacing)),
-                 max(0.0, min(track_spec.end_buffer, front_clear - track_spec.sleeper_spacing)))
+    n_steps, layout, absorbing = run_geometry(spec, wheel_x0)
     track = Track3DModel(layout, track_spec.model_dump(), absorbing)
 
     # irregularity of each wheel's rail
@@ -501,7 +489,7 @@ def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, 
     out_v = np.zeros((n_out, n_rec))
     out_a = np.zeros((n_out, n_rec))
     out_f = np.zeros((n_out, nw, 2))
-    newmark3d.record_3d(0, model.record_kind, model.record_dofs, model.record_weights, ut, vt, at, uv, vv, av,
+    newmark.record(0, model.record_kind, model.record_dofs, model.record_weights, ut, vt, at, uv, vv, av,
                         out_u, out_v, out_a)
     out_f[0, :, 0] = force[:, 0]
     out_f[0, :, 1] = model.wheels.side * force[:, 2]
