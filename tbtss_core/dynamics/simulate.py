@@ -9,6 +9,7 @@ the static equilibrium and runs the compiled time loop.
 from __future__ import annotations
 
 import math
+import re
 import time as _time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -184,6 +185,53 @@ def run_geometry(spec: SimulationSpec, wheel_x0: np.ndarray) -> tuple[int, Track
     return n_steps, layout, absorbing
 
 
+def resolve_records(names: list[str], vehicle_pattern: re.Pattern, vehicle_dofs: list[str], track):
+    """The recorded DOFs as linear combinations of state entries (what ``newmark.record`` reads).
+
+    Parameters
+    ----------
+    names : list of str
+        Requested DOF names (vehicle names as they are, track names with a requested x).
+    vehicle_pattern : re.Pattern
+        Matches the vehicle DOF names of the model.
+    vehicle_dofs : list of str
+        The vehicle's DOF names in state order.
+    track : TrackModel or Track3DModel
+        Its ``locate(name)`` gives (resolved name, state rows, weights, actual x).
+
+    Returns
+    -------
+    record_names : list of str
+        Resolved names (track names carry their actual x).
+    kinds : ndarray, shape (n_rec,)
+        0: a track DOF, 1: a vehicle DOF.
+    dofs, weights : ndarray, shape (n_rec, 4)
+        State rows and their weights (zero-padded).
+    requested : dict
+        Requested name → resolved name.
+    record_x : dict
+        Resolved track name → actual x, m.
+    """
+    record_names, kinds, dof_rows, weight_rows, requested, record_x = [], [], [], [], {}, {}
+    for name in names:
+        if vehicle_pattern.match(name):
+            resolved, kind = name, 1
+            dofs, weights = np.array([vehicle_dofs.index(name)]), np.ones(1)
+        else:
+            resolved, dofs, weights, record_x[resolved] = track.locate(name)
+            kind = 0
+        if resolved in record_names:
+            raise ValueError(f"output.record: {name!r} and another request select the same DOF {resolved!r}")
+        requested[name] = resolved
+        record_names.append(resolved)
+        kinds.append(kind)
+        dof_rows.append(np.pad(dofs, (0, 4 - dofs.size)))
+        weight_rows.append(np.pad(weights, (0, 4 - weights.size)))
+    n_rec = len(record_names)
+    return (record_names, np.array(kinds, dtype=np.int64), np.array(dof_rows, dtype=np.int64).reshape(n_rec, 4),
+            np.array(weight_rows, dtype=float).reshape(n_rec, 4), requested, record_x)
+
+
 def build_model(spec: SimulationSpec) -> Model:
     """Build everything that does not depend on the random fields (pure; reusable across points).
 
@@ -266,24 +314,8 @@ def build_model(spec: SimulationSpec) -> Model:
                   f"sleeper.z@x={x_pad}", f"ballast.z@x={x_pad}"]
         if track.has_subgrade:
             names.append(f"subgrade.z@x={x_pad}")
-    record_names, kinds, dof_rows, weight_rows, requested, record_x = [], [], [], [], {}, {}
-    for name in names:
-        if VEHICLE_DOF_PATTERN.match(name):
-            resolved, kind = name, 1
-            dofs, weights = np.array([vehicle.dof_names.index(name)]), np.ones(1)
-        else:
-            resolved, dofs, weights, record_x[resolved] = track.locate(name)
-            kind = 0
-        if resolved in record_names:
-            raise ValueError(f"output.record: {name!r} and another request select the same DOF {resolved!r}")
-        requested[name] = resolved
-        record_names.append(resolved)
-        kinds.append(kind)
-        dof_rows.append(np.pad(dofs, (0, 4 - dofs.size)))
-        weight_rows.append(np.pad(weights, (0, 4 - weights.size)))
-    n_rec = len(record_names)
-    record_dofs = np.array(dof_rows, dtype=np.int64).reshape(n_rec, 4)
-    record_weights = np.array(weight_rows, dtype=float).reshape(n_rec, 4)
+    records = resolve_records(names, VEHICLE_DOF_PATTERN, vehicle.dof_names, track)
+    record_names, kinds, record_dofs, record_weights, requested, record_x = records
 
     # ------------------------------------------------------ vehicle factor
     beta, gamma, am, af = solver.coefficients()
@@ -306,7 +338,7 @@ def build_model(spec: SimulationSpec) -> Model:
                  static_load=static_load, delta0=delta0, hertz_g=hertz_g, wheel_x0=wheel_x0, n_steps=n_steps,
                  irregularity=irr, irregularity_slope=np.ascontiguousarray(irr_slope),
                  irregularity_rate=np.ascontiguousarray(irr_rate), record_names=record_names,
-                 record_kind=np.array(kinds, dtype=np.int64), record_dofs=record_dofs,
+                 record_kind=kinds, record_dofs=record_dofs,
                  record_weights=record_weights, requested_names=requested, record_x=record_x, vehicle_factor=vehicle_factor,
                  wheel_compliance=np.ascontiguousarray(compliance), coefficients=(beta, gamma, am, af),
                  vehicle_csr=vehicle_csr, vehicle_response=(response_columns.indptr.astype(np.int64),

@@ -21,7 +21,7 @@ from tbtss_core.dynamics import newmark, newmark3d
 from tbtss_core.dynamics.banded import FLUSH, BandedFactor, forward_window_any
 from tbtss_core.dynamics.result import SimulationCancelled, SimulationDiverged, SimulationResult
 from tbtss_core.dynamics.static3d import Static3DState, static_equilibrium_3d
-from tbtss_core.dynamics.simulate import run_geometry
+from tbtss_core.dynamics.simulate import resolve_records, run_geometry
 from tbtss_core.model.contact import static_compression
 from tbtss_core.model.creep import creep_coefficients
 from tbtss_core.model.irregularity import generate_irregularity
@@ -246,22 +246,8 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
                   f"ballast.left.z@x={x_pad}"]
         if track.has_subgrade:
             names.append(f"subgrade.left.z@x={x_pad}")
-    record_names, kinds, dof_rows, weight_rows, requested, record_x = [], [], [], [], {}, {}
-    for name in names:
-        if VEHICLE_DOF_PATTERN_3D.match(name):
-            resolved, kind = name, 1
-            dofs, weights = np.array([vehicle.dof_names.index(name)]), np.ones(1)
-        else:
-            resolved, dofs, weights, record_x[resolved] = track.locate(name)
-            kind = 0
-        if resolved in record_names:
-            raise ValueError(f"output.record: {name!r} and another request select the same DOF {resolved!r}")
-        requested[name] = resolved
-        record_names.append(resolved)
-        kinds.append(kind)
-        dof_rows.append(np.pad(dofs, (0, 4 - dofs.size)))
-        weight_rows.append(np.pad(weights, (0, 4 - weights.size)))
-    n_rec = len(record_names)
+    records = resolve_records(names, VEHICLE_DOF_PATTERN_3D, vehicle.dof_names, track)
+    record_names, kinds, record_dofs, record_weights, requested, record_x = records
 
     # vehicle: per-car inverses of S_v and the rigid-track contact forces
     beta, gamma, am, af = solver.coefficients()
@@ -297,9 +283,8 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
                    wheelset_dofs=ws_dof, wheelset_car=ws_car, wheelset_x0=ws_x0, wheel_x0=wheel_x0, n_steps=n_steps,
                    irregularity_z=np.ascontiguousarray(irr_z), irregularity_y=np.ascontiguousarray(irr_y),
                    rate_z=np.ascontiguousarray(rate_z), rate_y=np.ascontiguousarray(rate_y),
-                   record_names=record_names, record_kind=np.array(kinds, dtype=np.int64),
-                   record_dofs=np.array(dof_rows, dtype=np.int64).reshape(n_rec, 4),
-                   record_weights=np.array(weight_rows, dtype=float).reshape(n_rec, 4), requested_names=requested,
+                   record_names=record_names, record_kind=kinds, record_dofs=record_dofs,
+                   record_weights=record_weights, requested_names=requested,
                    record_x=record_x, coefficients=(beta, gamma, am, af), car_inverse=car_inverse, car_dof0=car_dof0,
                    wheelset_compliance=compliance, q_static=q_static, vehicle_csr=vehicle_csr)
 
