@@ -25,6 +25,7 @@ import pytest
 import xarray as xr
 
 from workers import runner
+from workers.study_spec import WHEEL_VARIABLES
 
 ROOT = Path(__file__).resolve().parent.parent
 DASK = str(Path(sys.executable).parent / "dask")
@@ -196,7 +197,7 @@ def open_points(study: dict) -> xr.Dataset:
 
 def history(points: xr.Dataset, response: str, point: int) -> np.ndarray:
     variable, target = response.split(":", 1)
-    dim = "wheel" if variable == "wheel_rail_force" else "dof"
+    dim = "wheel" if variable in WHEEL_VARIABLES else "dof"
     return points[variable].isel(point=point).sel({dim: target}).values
 
 
@@ -254,6 +255,32 @@ def test_a_quick_study_runs_to_completion_with_its_summary_series_and_plots(api,
         png_image(answer.content)
 
 
+def test_a_3d_study_runs_over_rest_with_its_3d_responses_and_plots(api, quick, small_study):
+    spec = small_study(name="small-3d", model="3d",
+                       responses=["displacement:rail.left.y@x=10", "acceleration:car1.body.y",
+                                  "lateral_force:car1.wheelset1.left", "derailment_coefficient:car1.wheelset1.left",
+                                  "unloading_ratio:car1.wheelset1.right"])
+    created = api.http.post("/studies", json=spec)
+    assert created.status_code == 202, created.text
+    study = api.wait_for(created.json()["id"], timeout=600)
+    assert study["status"] == "completed" and study["error"] is None, study
+    points = open_points(study)
+    assert list(points.wheel.values) == ["car1.wheelset1.left", "car1.wheelset1.right"]
+    # the series of Q/P over REST is the stored one
+    series = api.http.get(study["links"]["responses"]["derailment_coefficient:car1.wheelset1.left"]).json()
+    assert series["units"] == "1"
+    stored = history(points, "derailment_coefficient:car1.wheelset1.left", 0)
+    np.testing.assert_array_equal(series["mean"], stored)
+    lateral = history(points, "lateral_force:car1.wheelset1.left", 0)
+    assert np.abs(stored).max() > 0.01 and np.abs(lateral).max() > 1e3       # the irregular track steers
+    summary = api.http.get(f"/studies/{study['id']}/summary").json()["summary"]["responses"]
+    assert set(summary) == set(study["links"]["responses"])
+    for plot in study["links"]["plots"].values():
+        answer = api.http.get(plot["url"])
+        assert answer.status_code == 200
+        png_image(answer.content)
+
+
 def test_tbtss_report_writes_the_same_plots_and_the_summary(api, quick, tmp_path):
     _, study, _ = quick
     out = tmp_path / "report"
@@ -292,6 +319,8 @@ def test_invalid_specs_are_refused_with_every_problem_and_its_path_and_nothing_i
     # several problems at once, each with its own path
     paths = refused({**spec, "colour": "red", "speed_kmh": -5})
     assert {"colour", "speed_kmh"} <= set(paths), paths
+    # positive but subnormal: speed_kmh / 3.6 underflows to zero (found by schemathesis)
+    assert "speed_kmh" in refused({**spec, "speed_kmh": 5e-324})
     assert "design" in refused({**spec, "analysis": "pdem", "random_parameters": PAD})
     # two responses at the same pad: found by the model check, still before anything is created
     assert "responses" in refused({**spec, "responses": ["displacement:rail.z@x=37.5", "displacement:rail.z@x=37.52"]})

@@ -9,6 +9,7 @@ the static equilibrium and runs the compiled time loop.
 from __future__ import annotations
 
 import math
+import re
 import time as _time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -148,6 +149,89 @@ def _taper(travel: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (1 - np.cos(np.pi * s)), np.where(inside, 0.5 * np.pi / length * np.sin(np.pi * s), 0.0)
 
 
+def run_geometry(spec: SimulationSpec, wheel_x0: np.ndarray) -> tuple[int, TrackLayout, tuple[float, float]]:
+    """Steps of a run, the track it needs and the lengths of its absorbing end buffers.
+
+    The run ends when the last wheel has left the zone by ``end_after_zone`` (or at
+    ``solver.duration``); the track spans the run-in and run-out; each end buffer is as long as
+    the spec asks but never reaches the wheels (one sleeper bay clear), at the start or the end.
+
+    Parameters
+    ----------
+    spec : SimulationSpec
+    wheel_x0 : ndarray, shape (n_wheel,)
+        Wheel positions at t = 0, m from the start of the random zone.
+
+    Returns
+    -------
+    n_steps : int
+    layout : TrackLayout
+    absorbing : (float, float)
+        Absorbing lengths at the rear and front ends of the track, m.
+    """
+    track_spec, solver = spec.track, spec.solver
+    speed, dt = spec.speed, solver.dt
+    travel = track_spec.start_before_zone + track_spec.zone_length + track_spec.end_after_zone + spec.train.wheel_span()
+    n_steps = int(math.ceil(travel / (speed * dt) - 1e-9))
+    if solver.duration is not None:
+        n_steps = min(n_steps, int(round(solver.duration / dt)))
+    x_begin, x_end = -spec.run_in(), track_spec.zone_length + spec.run_out()
+    layout = TrackLayout.spanning(x_begin, x_end, track_spec.sleeper_spacing, track_spec.rail_elements_per_bay,
+                                  track_spec.section_length, track_spec.zone_sections)
+    rear_clear = wheel_x0.min() - layout.x_start
+    front_clear = layout.x_end - (wheel_x0.max() + speed * dt * n_steps)
+    absorbing = (max(0.0, min(track_spec.end_buffer, rear_clear - track_spec.sleeper_spacing)),
+                 max(0.0, min(track_spec.end_buffer, front_clear - track_spec.sleeper_spacing)))
+    return n_steps, layout, absorbing
+
+
+def resolve_records(names: list[str], vehicle_pattern: re.Pattern, vehicle_dofs: list[str], track):
+    """The recorded DOFs as linear combinations of state entries (what ``newmark.record`` reads).
+
+    Parameters
+    ----------
+    names : list of str
+        Requested DOF names (vehicle names as they are, track names with a requested x).
+    vehicle_pattern : re.Pattern
+        Matches the vehicle DOF names of the model.
+    vehicle_dofs : list of str
+        The vehicle's DOF names in state order.
+    track : TrackModel or Track3DModel
+        Its ``locate(name)`` gives (resolved name, state rows, weights, actual x).
+
+    Returns
+    -------
+    record_names : list of str
+        Resolved names (track names carry their actual x).
+    kinds : ndarray, shape (n_rec,)
+        0: a track DOF, 1: a vehicle DOF.
+    dofs, weights : ndarray, shape (n_rec, 4)
+        State rows and their weights (zero-padded).
+    requested : dict
+        Requested name → resolved name.
+    record_x : dict
+        Resolved track name → actual x, m.
+    """
+    record_names, kinds, dof_rows, weight_rows, requested, record_x = [], [], [], [], {}, {}
+    for name in names:
+        if vehicle_pattern.match(name):
+            resolved, kind = name, 1
+            dofs, weights = np.array([vehicle_dofs.index(name)]), np.ones(1)
+        else:
+            resolved, dofs, weights, record_x[resolved] = track.locate(name)
+            kind = 0
+        if resolved in record_names:
+            raise ValueError(f"output.record: {name!r} and another request select the same DOF {resolved!r}")
+        requested[name] = resolved
+        record_names.append(resolved)
+        kinds.append(kind)
+        dof_rows.append(np.pad(dofs, (0, 4 - dofs.size)))
+        weight_rows.append(np.pad(weights, (0, 4 - weights.size)))
+    n_rec = len(record_names)
+    return (record_names, np.array(kinds, dtype=np.int64), np.array(dof_rows, dtype=np.int64).reshape(n_rec, 4),
+            np.array(weight_rows, dtype=float).reshape(n_rec, 4), requested, record_x)
+
+
 def build_model(spec: SimulationSpec) -> Model:
     """Build everything that does not depend on the random fields (pure; reusable across points).
 
@@ -157,13 +241,16 @@ def build_model(spec: SimulationSpec) -> Model:
 
     Returns
     -------
-    Model
+    Model or Model3D
+        :class:`Model3D` (``dynamics/simulate3d.py``) for ``spec.model == '3d'``.
     """
     if not isinstance(spec, SimulationSpec):
         spec = SimulationSpec.model_validate(spec)
+    if spec.model == "3d":
+        from tbtss_core.dynamics.simulate3d import build_model_3d
+        return build_model_3d(spec)
     track_spec, solver = spec.track, spec.solver
     speed, dt = spec.speed, solver.dt
-    span = spec.train.wheel_span()
 
     # ---------------------------------------------------------------- train
     if spec.train.moving_loads is not None:
@@ -185,19 +272,9 @@ def build_model(spec: SimulationSpec) -> Model:
         wheel_rel = vehicle.wheel_x0.copy()
     x_front0 = -track_spec.start_before_zone
     wheel_x0 = x_front0 + wheel_rel
-    travel = track_spec.start_before_zone + track_spec.zone_length + track_spec.end_after_zone + span
-    n_steps = int(math.ceil(travel / (speed * dt) - 1e-9))
-    if solver.duration is not None:
-        n_steps = min(n_steps, int(round(solver.duration / dt)))
+    n_steps, layout, absorbing = run_geometry(spec, wheel_x0)
 
     # ---------------------------------------------------------------- track
-    x_begin, x_end = -spec.run_in(), track_spec.zone_length + spec.run_out()
-    layout = TrackLayout.spanning(x_begin, x_end, track_spec.sleeper_spacing, track_spec.rail_elements_per_bay,
-                                  track_spec.section_length, track_spec.zone_sections)
-    rear_clear = wheel_x0.min() - layout.x_start
-    front_clear = layout.x_end - (wheel_x0.max() + speed * dt * n_steps)
-    absorbing = (max(0.0, min(track_spec.end_buffer, rear_clear - track_spec.sleeper_spacing)),
-                 max(0.0, min(track_spec.end_buffer, front_clear - track_spec.sleeper_spacing)))
     track = TrackModel(layout, track_spec.model_dump(), absorbing)
 
     # ---------------------------------------------------------- irregularity
@@ -237,24 +314,8 @@ def build_model(spec: SimulationSpec) -> Model:
                   f"sleeper.z@x={x_pad}", f"ballast.z@x={x_pad}"]
         if track.has_subgrade:
             names.append(f"subgrade.z@x={x_pad}")
-    record_names, kinds, dof_rows, weight_rows, requested, record_x = [], [], [], [], {}, {}
-    for name in names:
-        if VEHICLE_DOF_PATTERN.match(name):
-            resolved, kind = name, 1
-            dofs, weights = np.array([vehicle.dof_names.index(name)]), np.ones(1)
-        else:
-            resolved, dofs, weights, record_x[resolved] = track.locate(name)
-            kind = 0
-        if resolved in record_names:
-            raise ValueError(f"output.record: {name!r} and another request select the same DOF {resolved!r}")
-        requested[name] = resolved
-        record_names.append(resolved)
-        kinds.append(kind)
-        dof_rows.append(np.pad(dofs, (0, 4 - dofs.size)))
-        weight_rows.append(np.pad(weights, (0, 4 - weights.size)))
-    n_rec = len(record_names)
-    record_dofs = np.array(dof_rows, dtype=np.int64).reshape(n_rec, 4)
-    record_weights = np.array(weight_rows, dtype=float).reshape(n_rec, 4)
+    records = resolve_records(names, VEHICLE_DOF_PATTERN, vehicle.dof_names, track)
+    record_names, kinds, record_dofs, record_weights, requested, record_x = records
 
     # ------------------------------------------------------ vehicle factor
     beta, gamma, am, af = solver.coefficients()
@@ -277,7 +338,7 @@ def build_model(spec: SimulationSpec) -> Model:
                  static_load=static_load, delta0=delta0, hertz_g=hertz_g, wheel_x0=wheel_x0, n_steps=n_steps,
                  irregularity=irr, irregularity_slope=np.ascontiguousarray(irr_slope),
                  irregularity_rate=np.ascontiguousarray(irr_rate), record_names=record_names,
-                 record_kind=np.array(kinds, dtype=np.int64), record_dofs=record_dofs,
+                 record_kind=kinds, record_dofs=record_dofs,
                  record_weights=record_weights, requested_names=requested, record_x=record_x, vehicle_factor=vehicle_factor,
                  wheel_compliance=np.ascontiguousarray(compliance), coefficients=(beta, gamma, am, af),
                  vehicle_csr=vehicle_csr, vehicle_response=(response_columns.indptr.astype(np.int64),
@@ -416,8 +477,12 @@ def simulate(model_or_spec, fields: Mapping[str, np.ndarray] | None = None, *,
     ValueError
         Bad fields.
     """
+    from tbtss_core.dynamics.simulate3d import Model3D, simulate_3d
+
     wall0 = _time.perf_counter()
-    model = model_or_spec if isinstance(model_or_spec, Model) else build_model(model_or_spec)
+    model = model_or_spec if isinstance(model_or_spec, (Model, Model3D)) else build_model(model_or_spec)
+    if isinstance(model, Model3D):
+        return simulate_3d(model, fields, should_stop=should_stop)
     spec, track, vehicle = model.spec, model.track, model.vehicle
     solver = spec.solver
     dt, speed = solver.dt, spec.speed
