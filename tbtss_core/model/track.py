@@ -65,6 +65,16 @@ class TrackLayout:
         last = math.floor(x_end / sleeper_spacing + 1e-9)
         return cls(sleeper_spacing, elements_per_bay, first, last - first + 1, section_length, n_sections)
 
+    def absorbing_depth(self, x: np.ndarray, lengths: tuple[float, float]) -> np.ndarray:
+        """Relative depth (0…1) of x (m) inside the absorbing layers of the given (start, end) lengths (m)."""
+        depth = np.zeros_like(x)
+        start, end = lengths
+        if start > 0:
+            depth = np.maximum(depth, np.clip((self.x_start + start - x) / start, 0, 1))
+        if end > 0:
+            depth = np.maximum(depth, np.clip((x - (self.x_end - end)) / end, 0, 1))
+        return depth
+
     @property
     def element_length(self) -> float:
         return self.sleeper_spacing / self.elements_per_bay
@@ -264,10 +274,10 @@ class TrackModel(FieldsAlongTrack):
         node_x = lay.rail_node_x()
         tributary = np.full(node_x.size, le)
         tributary[[0, -1]] = le / 2
-        absorb_rail = self.n_rails * v["absorbing_damping"] * self._absorbing_depth(node_x, absorbing_lengths) ** 2 \
+        absorb_rail = self.n_rails * v["absorbing_damping"] * lay.absorbing_depth(node_x, absorbing_lengths) ** 2 \
             * tributary
         absorb_ballast = self.n_rails * v["absorbing_damping"] * lay.sleeper_spacing \
-            * self._absorbing_depth(lay.sleeper_x(), absorbing_lengths) ** 2
+            * lay.absorbing_depth(lay.sleeper_x(), absorbing_lengths) ** 2
         keep_rail, keep_ballast = absorb_rail > 0, absorb_ballast > 0
         absorb_dofs = np.concatenate([self.rail_w[keep_rail], self.ballast[keep_ballast]])
         groups["absorbing"] = (absorb_dofs, np.full(absorb_dofs.size, -1, dtype=np.int64))
@@ -298,17 +308,6 @@ class TrackModel(FieldsAlongTrack):
         self.stiffness_pattern = SparsePattern(np.concatenate([er, rows]), np.concatenate([ec, cols]), n)
         self.damping_pattern = SparsePattern(np.concatenate(([er] if self._rail_damped else []) + [rows]),
                                              np.concatenate(([ec] if self._rail_damped else []) + [cols]), n)
-
-    def _absorbing_depth(self, x: np.ndarray, lengths: tuple[float, float]) -> np.ndarray:
-        """Relative depth (0…1) of x inside the absorbing layers."""
-        lay = self.layout
-        depth = np.zeros_like(x)
-        start, end = lengths
-        if start > 0:
-            depth = np.maximum(depth, np.clip((lay.x_start + start - x) / start, 0, 1))
-        if end > 0:
-            depth = np.maximum(depth, np.clip((x - (lay.x_end - end)) / end, 0, 1))
-        return depth
 
     def spring_values(self, fields: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Stiffness (N/m) and damping (N·s/m) of every spring of ``spring_a``/``spring_b``.

@@ -246,8 +246,8 @@ class Track3DModel(FieldsAlongTrack):
         node_x = lay.rail_node_x()
         tributary = np.full(node_x.size, le)
         tributary[[0, -1]] = le / 2
-        depth_rail = self._absorbing_depth(node_x, absorbing_lengths) ** 2
-        depth_block = self._absorbing_depth(lay.sleeper_x(), absorbing_lengths) ** 2
+        depth_rail = lay.absorbing_depth(node_x, absorbing_lengths) ** 2
+        depth_block = lay.absorbing_depth(lay.sleeper_x(), absorbing_lengths) ** 2
         for node in np.flatnonzero(depth_rail > 0):
             c = v["absorbing_damping"] * depth_rail[node] * tributary[node]
             for what in ("w", "v"):
@@ -354,16 +354,6 @@ class Track3DModel(FieldsAlongTrack):
             stiff = SparsePattern(np.concatenate([er, s_rows]), np.concatenate([ec, s_cols]), n)
             self.patterns.append({"mass": mass, "stiffness": stiff, "damping": stiff, "springs": springs,
                                   "lumped": lumped, "groups": beam_groups, "n": n})
-
-    def _absorbing_depth(self, x: np.ndarray, lengths: tuple[float, float]) -> np.ndarray:
-        lay = self.layout
-        depth = np.zeros_like(x)
-        start, end = lengths
-        if start > 0:
-            depth = np.maximum(depth, np.clip((lay.x_start + start - x) / start, 0, 1))
-        if end > 0:
-            depth = np.maximum(depth, np.clip((x - (lay.x_end - end)) / end, 0, 1))
-        return depth
 
     # ----------------------------------------------------------------- values
     def spring_values(self, fields: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
