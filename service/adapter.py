@@ -16,7 +16,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing
-import shutil
 from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -49,6 +48,7 @@ from service.results import inside_store, symlinks_in
 from service.settings import Settings
 from service.store_health import StoreHealth
 from workers import graph, runner, store
+from workers.location import remove_tree
 from workers.study_spec import SpecError, StudySpec, validate_spec
 
 log = logging.getLogger("tbtss.service")
@@ -352,7 +352,7 @@ class StudyService:
                 watcher.cancel()
         elif isinstance(instruction, DeleteData):
             path = store.study_path(self.store_dir, instruction.study_id)
-            await asyncio.to_thread(shutil.rmtree, path, ignore_errors=True)
+            await asyncio.to_thread(remove_tree, path)
         elif isinstance(instruction, DeleteRecord):
             await asyncio.to_thread(self.registry.delete, instruction.study_id)
             self._locks.pop(instruction.study_id, None)
@@ -694,7 +694,7 @@ class StudyService:
             await asyncio.to_thread(runner.create_study, spec, self.store_dir, study_id=study_id)
         except Exception as error:  # noqa: BLE001 - nothing is created: row and folder go
             log.warning("study %s could not be created: %s", study_id, _describe(error))
-            await asyncio.to_thread(shutil.rmtree, store.study_path(self.store_dir, study_id), ignore_errors=True)
+            await asyncio.to_thread(remove_tree, store.study_path(self.store_dir, study_id))
             try:
                 await asyncio.to_thread(self.registry.delete, study_id)
             except StoreUnavailable:

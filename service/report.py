@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from workers.location import describe, store_location
+
 if TYPE_CHECKING:
     from service import plots, results
 
@@ -33,7 +35,7 @@ def write_report(store_dir: str | Path, study_id: str, out_dir: str | Path) -> R
     from service import plots, results  # matplotlib: only for writing a report, not for its headline
 
     stored = results.open_study(store_dir, study_id)
-    out = Path(out_dir)
+    out = store_location(out_dir)          # a local folder, or an object store's prefix (s3://bucket/reports)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     catalogue = plots.catalog(stored)
@@ -43,9 +45,9 @@ def write_report(store_dir: str | Path, study_id: str, out_dir: str | Path) -> R
         written[name] = path
     document = summary_document(stored, catalogue)
     json_path = out / "summary.json"
-    json_path.write_text(json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    json_path.write_bytes((json.dumps(document, indent=2, allow_nan=False) + "\n").encode("utf-8"))
     markdown_path = out / "summary.md"
-    markdown_path.write_text(markdown(document), encoding="utf-8")
+    markdown_path.write_bytes(markdown(document).encode("utf-8"))
     return Report(out, written, json_path, markdown_path)
 
 
@@ -57,7 +59,7 @@ def summary_document(stored: results.StoredStudy, catalogue: dict[str, plots.Plo
         "description": stored.spec.description,
         "analysis": stored.analysis, "status": attrs.get("status", ""), "error": attrs.get("error") or None,
         "created_at": attrs.get("created_at"), "started_at": attrs.get("started_at") or None,
-        "finished_at": attrs.get("finished_at") or None, "store": str(stored.path.resolve()),
+        "finished_at": attrs.get("finished_at") or None, "store": describe(stored.path),
         "spec_hash": attrs.get("spec_hash"),
         "package_versions": json.loads(attrs["package_versions"]) if attrs.get("package_versions") else {},
         "responses": dict(zip(stored.requested, stored.responses, strict=True)),

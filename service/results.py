@@ -20,6 +20,7 @@ import numpy as np
 
 from tbtss_core.names import WHEEL_VARIABLES, parse_response, response_units
 from workers import lifecycle, runner, store
+from workers.location import RemotePath, store_location
 from workers.study_spec import StudySpec, validate_spec
 
 #: Where the statistics over time of each analysis live (the first is the default source).
@@ -134,7 +135,10 @@ class StudyUnreadable(NotAvailable):
 
 
 def inside_store(store_dir: str | Path, path: Path) -> bool:
-    """Whether a study folder is a real folder of the store (not a symbolic link, not resolving outside)."""
+    """Whether a study folder is a real folder of the store (not a symbolic link, not resolving outside);
+    in an object store (no links), whether its prefix is directly under the store's."""
+    if isinstance(path, RemotePath):
+        return path.parent == store_location(store_dir)
     root = Path(store_dir).resolve()
     return not path.is_symlink() and path.resolve().parent == root
 
@@ -142,7 +146,9 @@ def inside_store(store_dir: str | Path, path: Path) -> bool:
 def symlinks_in(path: Path, limit: int = 5, depth: int | None = None) -> list[str]:
     """Up to ``limit`` symbolic links inside a study folder (relative names), looking ``depth``
     levels down (None: everywhere; 3 covers the metadata of every group and array, not the
-    chunks); none are followed."""
+    chunks); none are followed. An object store has none."""
+    if isinstance(path, RemotePath):
+        return []
     found: list[str] = []
     pending = [(path, 1)]
     while pending and len(found) < limit:
@@ -165,8 +171,13 @@ def links_refused(study_id: str, links: list[str]) -> StudyUnreadable:
 
 
 def _public(text: str, store_dir: str | Path) -> str:
-    """An error text without the store's absolute path (answers never show where the store is)."""
-    for form in {str(Path(store_dir).resolve()), str(Path(store_dir).absolute()), str(store_dir)}:
+    """An error text without the store's absolute path or URL (answers never show where the store is)."""
+    location = store_location(store_dir)
+    if isinstance(location, RemotePath):     # fsspec names objects by their key, without the protocol
+        forms = {str(location), location.url.split("://", 1)[1]}
+    else:
+        forms = {str(Path(store_dir).resolve()), str(Path(store_dir).absolute()), str(store_dir)}
+    for form in sorted(forms, key=len, reverse=True):
         if form and form != ".":
             text = text.replace(form, "<store>")
     return text
@@ -308,6 +319,8 @@ GROUPS = ("points", "points_full", "mcs_points", "mcs_points_full", "pdem", "mcs
 
 def groups(study: StoredStudy) -> list[str]:
     """The groups of a study's store (the folders holding a ``zarr.json``, symbolic links left out)."""
+    if isinstance(study.path, RemotePath):
+        return [entry.name for entry in study.path.iterdir() if (entry / "zarr.json").is_file()]
     found = []
     for entry in sorted(os.scandir(study.path), key=lambda e: e.name):
         if entry.is_dir(follow_symlinks=False) and (Path(entry.path) / "zarr.json").is_file():
@@ -330,7 +343,7 @@ def group_netcdf(study: StoredStudy, group: str, target: Path) -> Path:
     links = symlinks_in(study.path / group)
     if links:
         raise links_refused(study.study_id, links)
-    with xr.open_zarr(study.path, group=group, consolidated=False) as dataset:
+    with xr.open_zarr(str(study.path), group=group, consolidated=False) as dataset:
         dataset = dataset.load()
     for name in list(dataset.variables):                 # NetCDF attributes are numbers, strings or arrays
         dataset[name].attrs = {k: (json.dumps(v) if isinstance(v, (dict, list, bool)) or v is None else v)
@@ -349,6 +362,11 @@ def group_zip(study: StoredStudy, group: str, target: Path) -> Path:
     if links:
         raise links_refused(study.study_id, links)
     with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_STORED) as archive:
+        if isinstance(study.path, RemotePath):
+            archive.writestr("zarr.json", (study.path / "zarr.json").read_bytes())
+            for path, _ in (study.path / group).walk_files():
+                archive.writestr(path.relative_to(study.path), path.read_bytes())
+            return target
         archive.write(study.path / "zarr.json", "zarr.json")
         for folder, _, files in os.walk(study.path / group):
             for name in sorted(files):

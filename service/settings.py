@@ -14,13 +14,22 @@ from typing import Annotated
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from service.registry_sync import default_registry_path
+from workers.location import RemotePath, store_location
+
 
 class Settings(BaseSettings):
     """Configuration of one API process."""
 
-    model_config = SettingsConfigDict(env_prefix="TBTSS_", extra="ignore", frozen=True)
+    model_config = SettingsConfigDict(env_prefix="TBTSS_", extra="ignore", frozen=True,
+                                      arbitrary_types_allowed=True)
 
-    store: Path = Field(Path("tbtss-studies"), description="Folder of the studies and of the registry.")
+    store: Annotated[Path | RemotePath, NoDecode] = Field(
+        Path("tbtss-studies"), description="Folder of the studies (and of the registry), or an fsspec URL of an "
+        "object store (s3://bucket/prefix; credentials from the environment or the file system's configuration).")
+    registry: Path | None = Field(
+        None, description="The registry's SQLite file (always on a local disk). Default: registry.sqlite3 in a local "
+        "store; for an object store tbtss-registry/<store URL as a file name>.sqlite3 in the working directory.")
     scheduler: str | None = Field(
         None, description="Address of a running Dask scheduler; None starts a local cluster beside the service.")
     workers: int | None = Field(None, ge=1, description="Workers of the local cluster (default: one per core).")
@@ -70,6 +79,11 @@ class Settings(BaseSettings):
         0.0, ge=0, description="If > 0: log every event-loop callback that uses more than this many seconds of CPU "
         "(or 20 times that in wall time): a check that nothing blocks the loop.")
 
+    @field_validator("store", mode="before")
+    @classmethod
+    def _store_location(cls, value):
+        return store_location(value)
+
     @field_validator("allowed_hosts", mode="before")
     @classmethod
     def _comma_separated(cls, value):
@@ -77,7 +91,7 @@ class Settings(BaseSettings):
             return [part.strip() for part in value.split(",") if part.strip()]
         return value
 
-    @field_validator("scheduler", "api_token", "api_token_file", mode="before")
+    @field_validator("scheduler", "api_token", "api_token_file", "registry", mode="before")
     @classmethod
     def _empty_is_none(cls, value):
         return None if value == "" else value
@@ -89,5 +103,6 @@ class Settings(BaseSettings):
 
     @property
     def registry_path(self) -> Path:
-        """The SQLite file of the registry, inside the store."""
-        return self.store / "registry.sqlite3"
+        """The SQLite file of the registry: ``registry`` if set, else inside a local store, else a local file
+        named after the object store (:func:`service.registry_sync.default_registry_path`)."""
+        return default_registry_path(self.store, self.registry)

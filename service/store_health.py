@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from service.registry import store_failure
+from workers.location import RemotePath, store_location
 
 PROBE_BYTES = 4096
 
@@ -33,7 +34,7 @@ class StoreHealth:
     """
 
     def __init__(self, store: Path, min_free_bytes: int, interval: float):
-        self.store, self.min_free_bytes, self.interval = Path(store), min_free_bytes, interval
+        self.store, self.min_free_bytes, self.interval = store_location(store), min_free_bytes, interval
         self._lock = threading.Lock()
         self._checked = -float("inf")
         self._reason: str | None = None
@@ -54,6 +55,8 @@ class StoreHealth:
             return self._reason
 
     def _probe(self) -> str | None:
+        if isinstance(self.store, RemotePath):
+            return self._probe_object_store()
         probe = self.store / f".tbtss-write-probe-{os.getpid()}"
         try:
             self.store.mkdir(parents=True, exist_ok=True)
@@ -75,4 +78,21 @@ class StoreHealth:
         if self.free_bytes is not None and self.free_bytes < self.min_free_bytes:
             return (f"the store's disk has {self.free_bytes / 2**20:.0f} MiB free, less than min_free_bytes = "
                     f"{self.min_free_bytes / 2**20:.0f} MiB")
+        return None
+
+    def _probe_object_store(self) -> str | None:
+        """Write, read back and delete one small object (an object store has no free space to read)."""
+        probe = self.store / f".tbtss-write-probe-{os.getpid()}"
+        try:
+            probe.write_bytes(b"\0" * PROBE_BYTES)
+            if len(probe.read_bytes()) != PROBE_BYTES:
+                return "the object store did not return what was written"
+        except Exception as error:  # noqa: BLE001 - any failure of the store (auth, bucket gone, network)
+            return store_failure(error) or f"the object store cannot be written: {type(error).__name__}: {error}"
+        finally:
+            try:
+                probe.unlink(missing_ok=True)
+            except Exception:  # noqa: BLE001, S110 - the probe object is left; the next probe rewrites it
+                pass
+        self.free_bytes = None
         return None

@@ -40,6 +40,13 @@ class Plot:
         return path
 
 
+def store_location(store: str | Path) -> Any:
+    """A store argument as the store layer's location (a Path, or an object store's RemotePath)."""
+    from workers.location import store_location as location
+
+    return location(store)
+
+
 class Study:
     """A study of a store: its status, summary, xarray groups and plots, read when asked.
 
@@ -48,13 +55,13 @@ class Study:
     study_id : str
         The study's id (``quick-20261212-142847-f27c7b``).
     store : str or Path
-        The folder of the studies (default ``$TBTSS_STORE`` or ``./tbtss-studies``).
+        The folder of the studies, or an object store's URL (``s3://bucket/prefix``) (default ``$TBTSS_STORE`` or ``./tbtss-studies``).
     """
 
     def __init__(self, study_id: str, store: str | Path | None = None):
         from workers import store as stores
 
-        self.store = Path(store if store is not None else _default_store())
+        self.store = store_location(store if store is not None else _default_store())
         self.id = study_id
         self.path = stores.existing_study_path(self.store, study_id)
 
@@ -243,14 +250,14 @@ def run(spec: Any, *, store: str | Path | None = None, scheduler: str | None = N
     problems = runner.check_spec(spec)
     if problems:
         raise SpecError(problems)
-    store = Path(store if store is not None else _default_store())
+    store = store_location(store if store is not None else _default_store())
     study = Study(runner.create_study(spec, store), store)
     return study.resume(scheduler=scheduler, workers=workers, client=client, progress=progress)
 
 
 def open(study: str | Path, store: str | Path | None = None) -> Study:  # noqa: A001 - tbtss.open reads as it should
-    """A stored study, by id (in ``store``) or by the path of its ``.zarr`` folder."""
-    path = Path(study)
+    """A stored study, by id (in ``store``) or by the path (or object-store URL) of its ``.zarr`` folder."""
+    path = store_location(study)
     if path.suffix == ".zarr" and (path / "zarr.json").is_file():
         return Study(path.name[: -len(".zarr")], path.resolve().parent)
     return Study(str(study), store)
@@ -260,5 +267,5 @@ def studies(store: str | Path | None = None) -> list[Study]:
     """The studies of a store, newest first."""
     from workers import store as stores
 
-    store = Path(store if store is not None else _default_store())
+    store = store_location(store if store is not None else _default_store())
     return [Study(study_id, store) for study_id in stores.list_studies(store)]

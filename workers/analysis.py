@@ -166,7 +166,7 @@ def design_coordinates(spec: StudySpec) -> np.ndarray:
 # --------------------------------------------------------------------------- tasks
 def pdem_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = True) -> dict[str, Any]:
     """Stage ``pdem``: the GDEE of one response over the completed points, at full rate."""
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "pdem", index):
         return {"stage": "pdem", "index": index, "skipped": "done"}
     reason = _gate(ctx, path, ("points",))
@@ -215,7 +215,7 @@ def pdem_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = Tru
 
 def intervals_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = True) -> dict[str, Any]:
     """Stage ``intervals``: extreme-value distribution of max|response| (max response if one-sided), exceedance."""
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "intervals", index):
         return {"stage": "intervals", "index": index, "skipped": "done"}
     reason = _gate(ctx, path, ("points",))
@@ -254,7 +254,7 @@ def intervals_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool 
 
 def mcs_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = True) -> dict[str, Any]:
     """Stage ``mcs``: Monte Carlo statistics of one response over the completed samples (display rate)."""
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "mcs", index):
         return {"stage": "mcs", "index": index, "skipped": "done"}
     group = mcs_group(spec)
@@ -281,7 +281,7 @@ def mcs_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = True
 
 def comparison_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = True) -> dict[str, Any]:
     """Stage ``comparison``: max deviation of PDEM's mean and std from Monte Carlo's, beside MCS's noise."""
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "comparison", index):
         return {"stage": "comparison", "index": index, "skipped": "done"}
     reason = _gate(ctx, path, ("points", "mcs_points"))
@@ -304,7 +304,7 @@ def comparison_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool
 
 def sensitivity_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = True) -> dict[str, Any]:
     """Stage ``sensitivity``: max|response| of every case and Δ (Eq. 25) per factor, level and response."""
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "sensitivity", 0):
         return {"stage": "sensitivity", "index": 0, "skipped": "done"}
     reason = _gate(ctx, path, ("points",))

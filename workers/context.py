@@ -12,11 +12,13 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tbtss_core import Model, SimulationSpec, build_model
+from workers.location import RemotePath, store_location
 from workers.study_spec import VARIABLES, WHEEL_VARIABLES, StudySpec, parse_response, validate_spec
 
 #: Models kept per worker process (a model holds its irregularity under every wheel at every step).
@@ -50,6 +52,11 @@ class StudyContext:
     spec_json: str
     spec_hash: str
     run_token: str = ""
+
+    @property
+    def location(self) -> Path | RemotePath:
+        """The study's folder, or its prefix in an object store (``path`` is its ``str``)."""
+        return store_location(self.path)
 
     @property
     def spec(self) -> StudySpec:

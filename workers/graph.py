@@ -43,6 +43,7 @@ from workers.context import (  # noqa: F401 - re-exported: the graph's public na
     cancel_event_name,
     layout_for,
 )
+from workers.location import store_location
 from workers.study_spec import VARIABLE_UNITS, WHEEL_VARIABLES, StudySpec, response_units, validate_spec
 
 
@@ -288,7 +289,7 @@ def full_rate_group(group: str) -> str:
 # --------------------------------------------------------------------------- tasks
 def design_task(ctx: StudyContext) -> dict[str, Any]:
     """Stage ``design``: point sets, resolved names and every template (skipped once done)."""
-    path = Path(ctx.path)
+    path = ctx.location
     attrs = store.read_attrs(path)
     if attrs.get("design_complete"):
         return {"stage": "design", "skipped": True}
@@ -325,7 +326,7 @@ def simulate_task(ctx: StudyContext, group: str, start: int, stop: int, *_after:
     ``failure_time`` and ``wall_seconds``, a measurement that differs between runs) last, so a
     range is complete exactly when its status says so.
     """
-    path = Path(ctx.path)
+    path = ctx.location
     spec = ctx.spec
     status = store.read_array(path, group, "status", slice(start, stop))
     out = {"stage": "simulate", "group": group, "start": start, "stop": stop, "completed": [], "failed": [],
@@ -442,7 +443,7 @@ def _history_summary(path: Path, layout: Layout) -> dict[str, dict]:
 
 def summary_task(ctx: StudyContext, *_after: Any) -> dict[str, Any]:
     """Stage ``summary``: the study's outcome from what the store holds, written to the root attributes."""
-    path = Path(ctx.path)
+    path = ctx.location
     spec = ctx.spec
     layout = layout_for(spec)
     groups = [g for g in ("points", "mcs_points") if store.has_group(path, g)]
@@ -568,7 +569,7 @@ def group_size(spec: StudySpec, group: str) -> int:
 
 def submit_study(client, path: Path | str, *, skip_done: bool = True) -> StudyRun:
     """Submit a stored study's graph to a Dask client (sync or asynchronous); returns at once."""
-    path = Path(path)
+    path = store_location(path)
     run_token = secrets.token_hex(4)
     store.update_attrs(path, run_token=run_token)     # the status is the lifecycle driver's to write
     ctx, tasks = plan_study(path, run_token, skip_done=skip_done)
@@ -586,7 +587,7 @@ def submit_study(client, path: Path | str, *, skip_done: bool = True) -> StudyRu
 
 def run_locally(path: Path | str, *, skip_done: bool = True) -> dict[str, Any]:
     """Run a study's plan in this process, task by task (no Dask; no cancellation); return the summary."""
-    path = Path(path)
+    path = store_location(path)
     run_token = secrets.token_hex(4)
     store.update_attrs(path, run_token=run_token)
     _, tasks = plan_study(path, run_token, skip_done=skip_done)

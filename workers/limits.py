@@ -83,7 +83,7 @@ def limits_task(ctx: StudyContext, index: int = 0, *_after: Any, skip_done: bool
     """Stage ``limits``: ride indices and limit exceedance over the completed points."""
     from workers.analysis import _completed, _done, _finish, _gate
 
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "limits", 0):
         return {"stage": "limits", "index": 0, "skipped": "done"}
     reason = _gate(ctx, path, ("points",))

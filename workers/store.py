@@ -42,6 +42,8 @@ import numpy as np
 import xarray as xr
 import zarr
 
+from workers.location import RemotePath, store_location
+
 FORMAT_VERSION = 1
 STATUS_PENDING, STATUS_OK, STATUS_FAILED = 0, 1, 2
 STATUS_ATTRS = {"units": "1", "long_name": "simulation status of the point", "flag_values": [0, 1, 2],
@@ -66,8 +68,10 @@ def new_study_id(name: str) -> str:
     return f"{name}-{stamp}-{secrets.token_hex(3)}"
 
 
-def study_path(store: str | Path, study_id: str) -> Path:
-    """``<store>/<id>.zarr`` for a well-formed id (no other path can come out of this).
+def study_path(store: str | Path | RemotePath, study_id: str) -> Path | RemotePath:
+    """``<store>/<id>.zarr`` for a well-formed id (no other path can come out of this); a local
+    folder's as a :class:`Path`, an object store's (``s3://bucket/prefix``) as a
+    :class:`~workers.location.RemotePath` (:func:`workers.location.store_location`).
 
     Raises
     ------
@@ -76,10 +80,10 @@ def study_path(store: str | Path, study_id: str) -> Path:
     """
     if not isinstance(study_id, str) or not STUDY_ID_PATTERN.match(study_id):
         raise StudyNotFound(f"{study_id!r} is not a study id")
-    return Path(store) / f"{study_id}.zarr"
+    return store_location(store) / f"{study_id}.zarr"
 
 
-def existing_study_path(store: str | Path, study_id: str) -> Path:
+def existing_study_path(store: str | Path | RemotePath, study_id: str) -> Path | RemotePath:
     """Like :func:`study_path`, and the study must exist."""
     path = study_path(store, study_id)
     if not (path / "zarr.json").is_file():
@@ -87,9 +91,9 @@ def existing_study_path(store: str | Path, study_id: str) -> Path:
     return path
 
 
-def list_studies(store: str | Path) -> list[str]:
+def list_studies(store: str | Path | RemotePath) -> list[str]:
     """Ids of the studies in a store, newest first."""
-    root = Path(store)
+    root = store_location(store)
     if not root.is_dir():
         return []
     ids = [p.name[:-5] for p in root.glob("*.zarr") if STUDY_ID_PATTERN.match(p.name[:-5]) and (p / "zarr.json").is_file()]

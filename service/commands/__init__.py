@@ -29,8 +29,10 @@ def default_store() -> str:
 
 
 def add_store_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--store", metavar="DIR", default=None,
-                        help="folder of the studies (default: $TBTSS_STORE or ./tbtss-studies)")
+    parser.add_argument("--store", metavar="DIR|URL", default=None,
+                        help="folder of the studies, or an fsspec URL of an object store (s3://bucket/prefix; "
+                             "credentials from the environment, e.g. AWS_PROFILE) (default: $TBTSS_STORE or "
+                             "./tbtss-studies)")
 
 
 def add_scheduler_option(parser: argparse.ArgumentParser) -> None:

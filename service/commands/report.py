@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from service.commands import EXIT_NOT_FOUND, CommandError, add_store_option, default_store
+from workers.location import store_location
 
 
 def add_commands(subparsers) -> None:
@@ -20,7 +19,7 @@ def report_command(args) -> int:
     from workers import store
 
     store_dir, study_id = args.store or default_store(), args.study
-    given = Path(args.study)
+    given = store_location(args.study)          # a study folder, or a study's URL (s3://bucket/prefix/<id>.zarr)
     if given.suffix == ".zarr" and (given / "zarr.json").is_file():
         store_dir, study_id = str(given.resolve().parent), given.name[: -len(".zarr")]
     try:
