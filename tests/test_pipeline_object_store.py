@@ -4,6 +4,10 @@ here: moto's standalone server on 127.0.0.1 (a subprocess, no network beyond the
 Credentials and the endpoint come from the environment (``AWS_ACCESS_KEY_ID``, ``AWS_ENDPOINT_URL``,
 ...), as a user's would: nothing about them is in a spec or in the URL. The cluster of this module
 is started after they are set, so its spawned workers inherit them.
+
+The studies here are ``slow``: every zarr call is a few HTTP requests to a Python server, and on
+this shared 2-core machine at a load average of 20-28 a 6-point study took 400 s in one process
+(docs/pipeline.md §3a). The location checks run in the default suite.
 """
 
 import json
@@ -108,6 +112,8 @@ def test_store_locations_keep_local_folders_paths_and_refuse_credentials_in_urls
         store.study_path("s3://bucket", "../other")
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(2400)
 def test_a_quick_study_runs_lists_and_reads_from_s3_like_a_local_one(s3_client, s3_server, small_study, tmp_path,
                                                                       monkeypatch):
     monkeypatch.chdir(tmp_path)                    # a mistaken local write would land here
@@ -153,6 +159,8 @@ def hang_in_the_next_write(marker: str, dask_worker=None):
     worker_store.write_region = half_then_hang
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(2400)
 def test_a_worker_killed_mid_write_and_a_resume_give_the_same_data_as_a_local_run(s3_client, s3_server,
                                                                                   small_study, tmp_path):
     url = f"{s3_server}/faults"
@@ -186,6 +194,8 @@ def test_a_worker_killed_mid_write_and_a_resume_give_the_same_data_as_a_local_ru
     assert_same_data(path, reference.path)
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(2400)
 def test_the_rest_service_serves_an_s3_store_with_its_registry_on_a_local_disk(s3_client, s3_server, tmp_path):
     import httpx
 

@@ -45,6 +45,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3000)      # ~3 min on 2 idle cores; a machine at load 25 takes 10x that
 def test_eight_workers_over_two_thousand_tiny_points(tmp_path):
     import dask
     from distributed import Client
