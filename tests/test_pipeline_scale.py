@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workers import runner
+from workers import lifecycle, runner
 
 ROOT = Path(__file__).resolve().parent.parent
 DASK = str(Path(sys.executable).parent / "dask")
@@ -91,10 +91,6 @@ def test_eight_workers_over_two_thousand_tiny_points(tmp_path):
                 process.wait(timeout=60)
             except subprocess.TimeoutExpired:
                 process.kill()
-    assert summary["status"] == "completed"
-    assert summary["points"]["points"] == {"total": N_POINTS, "completed": N_POINTS, "failed": 0, "pending": 0}
-    completed = sorted(q for r in results for q in r["completed"])
-    assert completed == list(range(N_POINTS))                              # every point once
     n_tasks = len(results) + sum(len(v) for k, v in run_stage_counts(summary).items())
     write = np.array([r["write_seconds"] for r in results])
     write_cpu = np.array([r["write_cpu_seconds"] for r in results])
@@ -111,6 +107,10 @@ def test_eight_workers_over_two_thousand_tiny_points(tmp_path):
     }
     print(json.dumps(figures, indent=1))
     (ROOT / ".scale-figures.json").write_text(json.dumps(figures, indent=1))
+    assert lifecycle.outcome_of(summary)[0] == "completed", summary
+    assert summary["points"]["points"] == {"total": N_POINTS, "completed": N_POINTS, "failed": 0, "pending": 0}
+    completed = sorted(q for r in results for q in r["completed"])
+    assert completed == list(range(N_POINTS))                              # every point once
     # the scheduler's own cost per task stays far below a simulation of the paper's sizes (>= 1 s)
     assert figures["scheduler_cpu_ms_per_task"] < 50
 
