@@ -13,11 +13,17 @@ A *wheel name* is ``carN.wheelsetK`` (vertical), ``carN.wheelsetK.left|right`` (
 per-wheel variables, a wheel name (``docs/contract.md`` §names, copied in
 ``docs/pipeline.md``).
 
+A *zone selector* names every pad of a stretch at once: a track DOF whose ``@x=`` is a range
+``A..B`` (``displacement:rail.z@x=0..60``, ``displacement:rail.left.z@x=0..60``); it expands to
+one response per sleeper position k·sleeper_spacing in [A, B] (the rail at the pads, the blocks
+under each sleeper), each named as the model resolves it (:func:`track_dof_name`).
+
 Every pattern is anchored with ``\\Z`` (``$`` would also match before a trailing newline).
 """
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Literal
 
@@ -33,6 +39,9 @@ TRACK_DOF_PATTERN = re.compile(r"^(rail|sleeper|ballast|subgrade)\.z@x=" + NUMBE
 VEHICLE_DOF_PATTERN_3D = re.compile(r"^car(\d+)\.(body|bogie[12]|wheelset[1-4])\.(x|y|z|rx|pitch|rz)\Z")
 TRACK_DOF_PATTERN_3D = re.compile(r"^(rail|sleeper|ballast|subgrade)(?:\.(left|right))?\.(x|y|z|rx)@x=" + NUMBER
                                   + r"\Z")
+#: A track DOF over a range of x, ``KIND[.SIDE].DIRECTION@x=A..B`` (groups: prefix before ``@``, A, B).
+ZONE_TARGET_PATTERN = re.compile(r"^((?:rail|sleeper|ballast|subgrade)(?:\.(?:left|right))?\.(?:x|y|z|rx))@x="
+                                 + NUMBER + r"\.\." + NUMBER + r"\Z")
 #: Wheel names: one wheel per wheelset (vertical), a left and a right wheel (3D), moving loads.
 WHEEL_PATTERN = re.compile(r"^car(\d+)\.wheelset([1-4])\Z")
 WHEEL_PATTERN_3D = re.compile(r"^car(\d+)\.wheelset([1-4])\.(left|right)\Z")
@@ -182,3 +191,48 @@ def response_units(name: str) -> str:
     if variable in ROTATION_UNITS and dof_direction(target) in ROTATION_DIRECTIONS:
         return ROTATION_UNITS[variable]
     return VARIABLE_UNITS[variable]
+
+
+def track_dof_name(prefix: str, x: float) -> str:
+    """The name of a track DOF at an actual position x (m): ``prefix@x=`` with 3 decimals.
+
+    Positions are multiples of half a sleeper bay (4 decimals by default): ties round consistently
+    upwards. ``prefix`` is ``rail.z`` or in 3D ``rail.left.z``, ``sleeper.rx`` …
+    """
+    return f"{prefix}@x={x + 1e-9:.3f}"
+
+
+def zone_parts(name: str) -> tuple[str, str, float, float] | None:
+    """(variable, DOF prefix, A, B) of a zone selector ``VARIABLE:PREFIX@x=A..B``, None if ``name``
+    is not one (the parts are not checked further: :func:`check_dof_name` checks the expansion)."""
+    variable, sep, target = name.partition(":")
+    match = ZONE_TARGET_PATTERN.match(target) if sep else None
+    if not match:
+        return None
+    return variable, match.group(1), float(match.group(2)), float(match.group(3))
+
+
+def zone_positions(x_start: float, x_end: float, sleeper_spacing: float) -> list[float]:
+    """The pad (sleeper) positions k·sleeper_spacing in [x_start, x_end], m, in increasing order."""
+    first = math.ceil(x_start / sleeper_spacing - 1e-9)
+    last = math.floor(x_end / sleeper_spacing + 1e-9)
+    return [k * sleeper_spacing for k in range(first, last + 1)]
+
+
+def expand_zone(name: str, sleeper_spacing: float) -> list[str]:
+    """The responses a zone selector stands for, one per pad position in [A, B] (west to east),
+    each named as the model resolves it (``displacement:rail.z@x=0..1.3`` with 0.65 m sleepers →
+    ``displacement:rail.z@x=0.000``, ``…@x=0.650``, ``…@x=1.300``).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a zone selector or B < A.
+    """
+    parts = zone_parts(name)
+    if parts is None:
+        raise ValueError(f"{name!r} is not a zone selector such as 'displacement:rail.z@x=0..60'")
+    variable, prefix, x_start, x_end = parts
+    if x_end < x_start:
+        raise ValueError(f"{name!r}: the range ends before it starts ({x_end:g} < {x_start:g} m)")
+    return [f"{variable}:{track_dof_name(prefix, x)}" for x in zone_positions(x_start, x_end, sleeper_spacing)]

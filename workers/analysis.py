@@ -35,6 +35,7 @@ from tbtss_core.probability import (
 )
 from workers import labels, store
 from workers import limits as limit_stage
+from workers import zones as zone_stage
 from workers.context import Layout, StopCheck, StudyContext, TaskSpec, layout_for
 from workers.study_spec import WHEEL_VARIABLES, StudySpec, response_units
 
@@ -71,6 +72,8 @@ def stage_counts(spec: StudySpec) -> dict[str, int]:
         counts["sensitivity"] = 1
     if limit_stage.needed(spec):
         counts["limits"] = 1  # ride indices and limit exceedance (workers/limits.py)
+    if zone_stage.needed(spec):
+        counts["zones"] = len(spec.zones)  # one per zone, after the per-response stages (workers/zones.py)
     return counts
 
 
@@ -88,7 +91,7 @@ def plan(ctx: StudyContext, spec: StudySpec, path: Path, design_key: str, simula
     tasks: list[TaskSpec] = []
     keys: dict[tuple[str, int], Any] = {}
     for stage, count in stage_counts(spec).items():
-        if stage == "comparison":
+        if stage in ("comparison", "zones"):
             continue
         function = _TASKS[stage]
         for index in range(count):
@@ -102,6 +105,12 @@ def plan(ctx: StudyContext, spec: StudySpec, path: Path, design_key: str, simula
                 after = tuple(keys[s, index] for s in ("pdem", "mcs") if (s, index) in keys) or (design_key,)
                 tasks.append(TaskSpec("comparison", (f"comparison-{token}", index), comparison_task, (ctx, index),
                                       after, {"skip_done": skip_done}))
+    # a zone gathers the per-response statistics of its positions: after every pdem and mcs task
+    statistics = tuple(key for (stage, _), key in keys.items() if stage in ("pdem", "mcs"))
+    for index in range(stage_counts(spec).get("zones", 0)):
+        if todo("zones", index):
+            tasks.append(TaskSpec("zones", (f"zones-{token}", index), zone_stage.zone_task, (ctx, index),
+                                  (design_key, *simulated, *statistics), {"skip_done": skip_done}))
     return tasks
 
 

@@ -34,6 +34,7 @@ from tbtss_core import SimulationCancelled, SimulationDiverged, simulate
 from tbtss_core.probability import PARAMETER_TYPES, PARAMETER_UNITS, one_at_a_time_design, sample_points
 from workers import analysis, faults, labels, lifecycle, random_inputs, store
 from workers import limits as limit_stage
+from workers import zones as zone_stage
 from workers.context import (  # noqa: F401 - re-exported: the graph's public names
     Layout,
     StopCheck,
@@ -474,6 +475,7 @@ def summary_task(ctx: StudyContext, *_after: Any) -> dict[str, Any]:
         else:
             summary.update(analysis.summarise(path, layout))
         summary.update(limit_stage.summarise(path, spec))
+        summary.update(zone_stage.summarise(path, spec))
     store.update_attrs(path, summary=store.json_attr(summary), failed_points=store.json_attr(summary["failed_points"]))
     return summary
 

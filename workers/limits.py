@@ -137,23 +137,28 @@ def limits_task(ctx: StudyContext, index: int = 0, *_after: Any, skip_done: bool
                 virtual = maxima[:, None] * np.linspace(0.0, 1.0, SCALAR_STEPS + 1)[None, :]
                 dt = 1.0 / SCALAR_STEPS
             else:
+                zone = spec.zone_of(name)   # a zone selector: the passage maximum anywhere along it
+                named = set(zone.responses) if zone is not None else {name}
                 covered = [layout.requested_to_resolved[r] for r in spec.responses
-                           if (name in LIMIT_VARIABLES and parse_response(r)[0] == name) or r == name]
+                           if (name in LIMIT_VARIABLES and parse_response(r)[0] == name) or r in named]
                 z, time_axis, dt = _histories(path, layout, covered, ok)
                 z = z[:, _window_slice(time_axis, window)]
                 maxima = passage_maximum(z, side)
                 units.append(response_units(covered[0]))
-                # the one-sided running maximum is |max(side value, 0)|: the GDEE of max|·| sees it
-                virtual = np.maximum(side_value(z, side), 0.0).max(axis=-1)
+                # the running maximum over the covered responses, on the limit's side
+                virtual = side_value(z, side).max(axis=-1)
             maxima_all[i, ok] = maxima
             figures = exceedance_from_maxima(maxima, probability, value, side)
             for key in ("probability", "standard_error", "upper_95", "n_effective", "mean_maximum"):
                 out[key][i] = figures[key]
             exceeding[i] = figures["points_exceeding"]
             threshold = -value if side == "lower" else value
-            if pdem_design and threshold > 0 and np.ptp(virtual) > 0:
+            if pdem_design and np.ptp(virtual) > 0:
+                # one-sided where the limit is (sided='upper' on the side's scale: a lower limit of z is an
+                # upper one of -z, a magnitude |z| is >= 0), so a threshold of either sign is exact
                 result = extreme_value_distribution(virtual, probability, dt, limits=[threshold],
-                                                    margin=spec.pdem.margin, limiter=spec.pdem.limiter)
+                                                    margin=spec.pdem.margin, limiter=spec.pdem.limiter,
+                                                    sided="upper")
                 out["pdem_exceedance"][i] = float(result.exceedance[0])
         coords = {"limit": ("limit", np.array(names, dtype=object), {"units": "1", "long_name": "limit as named"}),
                   "limit_value": ("limit", np.array([settings[k][0] for k in names]),

@@ -38,6 +38,7 @@ from pydantic import (
 
 from tbtss_core.model.track import FIELD_TYPES
 from tbtss_core.names import (  # noqa: F401  (re-exported: the workers' and the service's names)
+    DOF_VARIABLES,
     ROTATION_DIRECTIONS,
     ROTATION_UNITS,
     VARIABLE_UNITS,
@@ -45,8 +46,11 @@ from tbtss_core.names import (  # noqa: F401  (re-exported: the workers' and the
     WHEEL_VARIABLES,
     WHEEL_VARIABLES_3D,
     check_wheel_name,
+    expand_zone,
     parse_response,
+    track_dof_name,
     response_units,
+    zone_parts,
 )
 from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters
 from tbtss_core.probability.design import DesignMethod
@@ -81,6 +85,32 @@ _STRICT = STRICT_CONFIG
 NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9-]{0,39}\Z")
 #: A time in a run, s.
 _Time = Annotated[float, Range(0.0, 3600.0, "s")]
+
+#: Entries of ``responses`` as written (a zone selector is one entry).
+MAX_WRITTEN_RESPONSES = 1000
+#: Responses of a study once its zone selectors are expanded: a bound against hostile input only;
+#: what a cluster can take is the service's memory and store-size estimate (``service/limits.py``).
+MAX_EXPANDED_RESPONSES = 20_000
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A zone selector of ``responses`` and what it expands to.
+
+    ``selector`` as written (``displacement:rail.z@x=0..60``), its index in the written list,
+    ``responses`` the requested names of its positions (west to east, the names the model resolves
+    to) and ``positions`` their x in m from the zone start.
+    """
+
+    selector: str
+    index: int
+    responses: tuple[str, ...]
+    positions: tuple[float, ...]
+
+    @property
+    def variable(self) -> str:
+        return parse_response(self.selector)[0]
+
 
 AnalysisKind = Literal["deterministic", "pdem", "mcs", "sensitivity", "verification"]
 
@@ -278,10 +308,13 @@ class StudySpec(_ByModel):
     output: StudyOutputSpec = Field(default_factory=StudyOutputSpec,
                                     description="Decimation of the stored display histories.")
     responses: list[Annotated[str, Field(max_length=300)]] = Field(
-        ..., min_length=1, max_length=64,
+        ..., min_length=1, max_length=MAX_WRITTEN_RESPONSES,
         description="Responses to keep and analyse, VARIABLE:DOF (contract.md), e.g. 'displacement:rail.z@x=37.5', "
         "'acceleration:car1.body.z', 'wheel_rail_force:car1.wheelset1'; in 3D also "
-        "'displacement:rail.left.y@x=37.5', 'derailment_coefficient:car1.wheelset1.left'.")
+        "'displacement:rail.left.y@x=37.5', 'derailment_coefficient:car1.wheelset1.left'. A zone selector "
+        "'displacement:rail.z@x=0..60' stands for the DOF at every pad (sleeper position) in the range: after "
+        "validation `responses` lists them one by one (the canonical JSON keeps the selector) and the zone's "
+        "statistics and envelope are stored along `position` (group zones/<n>).")
     random_parameters: RandomParameters | None = Field(
         None, description="The random track parameters (pdem, mcs, verification; the ranges and N of sensitivity). "
         "n_sections defaults to track.zone_sections. The mean of a random type and the track's value of it "
@@ -312,12 +345,16 @@ class StudySpec(_ByModel):
         "probability mass is reported missing, never renormalised away.")
 
     _simulation: SimulationSpec | None = PrivateAttr(None)
+    _written_responses: list[str] | None = PrivateAttr(None)
+    _zones: tuple[Zone, ...] = PrivateAttr(())
 
     def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> StudySpec:
         """A copy (the cached simulation is dropped when fields change)."""
         copy = super().model_copy(update=update, deep=deep)
         if update:
             copy._simulation = None
+        if update and "responses" in update:   # the given names are the responses (no zone)
+            copy._written_responses, copy._zones = None, ()
         return copy
 
     @model_validator(mode="before")
@@ -390,6 +427,8 @@ class StudySpec(_ByModel):
     def _consistent(self, info: ValidationInfo) -> StudySpec:
         stored = bool(info.context and info.context.get("stored"))
         problems: list[Problem] = [] if stored else self._one_source()
+        checks, zone_problems = self._expand_zones()
+        problems += zone_problems
         base = self._simulation_dict(record=None, decimation=1)
         try:
             self._simulation = self._variant_of_simulation().model_validate(base)
@@ -397,8 +436,8 @@ class StudySpec(_ByModel):
             problems += [Problem(_path(e["loc"]), _message(e)) for e in error.errors()]
             self._simulation = None
         else:
-            for index, name in enumerate(self.responses):
-                problems += self._check_response(index, name, base)
+            for where, name in checks:
+                problems += [p for p in self._check_response(where, name, base) if p not in problems]
             if random_inputs.common_duration(self) is not None:
                 # a random speed: the base simulation runs the common duration (random_inputs.py)
                 self._simulation = None
@@ -461,8 +500,95 @@ class StudySpec(_ByModel):
                                         f"{float(kind.std):g} is wider than the physical range {bounds} of track.{key}"))
         return problems
 
-    def _check_response(self, index: int, name: str, base: dict) -> list[Problem]:
-        where = f"responses[{index}]"
+    def _expand_zones(self) -> tuple[list[tuple[str, str]], list[Problem]]:
+        """Expand the zone selectors of ``responses`` in place (the written list is kept for the
+        canonical JSON); return the (path, name) pairs to check as responses, and the problems.
+
+        A zone's two end positions are checked as responses (every position between them lies on
+        the same modelled track), which keeps a 98-pad zone's validation as cheap as two names.
+        """
+        written = list(self._written_responses if self._written_responses is not None else self.responses)
+        self._written_responses = written
+        expanded: list[str] = []
+        checks: list[tuple[str, str]] = []
+        problems: list[Problem] = []
+        zones: list[Zone] = []
+        origin: dict[str, str] = {}
+        for index, name in enumerate(written):
+            where = f"responses[{index}]"
+            parts = zone_parts(name)
+            if parts is None:
+                names = [name]
+                checks.append((where, name))
+            else:
+                variable = parts[0]
+                if variable not in DOF_VARIABLES:
+                    problems.append(Problem(where, f"a zone selector names a DOF variable ({', '.join(DOF_VARIABLES)}), "
+                                                   f"not {variable!r}"))
+                    continue
+                try:
+                    names = expand_zone(name, self.track.sleeper_spacing)
+                except ValueError as error:
+                    problems.append(Problem(where, str(error)))
+                    continue
+                if not names:
+                    problems.append(Problem(where, f"{name!r} holds no pad: the range is shorter than the sleeper "
+                                                   f"spacing {self.track.sleeper_spacing:g} m between two pads"))
+                    continue
+                checks += [(where, names[0]), (where, names[-1])] if len(names) > 1 else [(where, names[0])]
+                zones.append(Zone(name, index, tuple(names),
+                                  tuple(float(n.rpartition("=")[2]) for n in names)))
+            for one in names:
+                if one in origin:
+                    problems.append(Problem(where, f"{one!r} is requested twice (also by responses[{origin[one]}])"))
+                    continue
+                origin[one] = str(index)
+                expanded.append(one)
+        problems += self._explicit_in_zones(written, zones)
+        if len(expanded) > MAX_EXPANDED_RESPONSES:
+            problems.append(Problem("responses", f"{len(expanded)} responses once the zones are expanded, more than "
+                                                 f"{MAX_EXPANDED_RESPONSES}"))
+        self.responses = expanded
+        self._zones = tuple(zones)
+        return checks, problems
+
+    def _explicit_in_zones(self, written: list[str], zones: list[Zone]) -> list[Problem]:
+        """A single track response that selects a pad a zone covers (the model would record one DOF
+        for two names). The nearest pad or mid-bay is the model's rule (``TrackModel.locate``)."""
+        problems = []
+        spacing = self.track.sleeper_spacing
+        for index, name in enumerate(written):
+            variable, _, target = name.partition(":")
+            prefix, at, x_text = target.partition("@x=")
+            if not at or zone_parts(name) is not None:
+                continue
+            try:
+                x = float(x_text)
+            except ValueError:
+                continue
+            step = spacing / 2 if prefix.startswith("rail") else spacing
+            resolved = f"{variable}:{track_dof_name(prefix, round(x / step) * step)}"
+            for zone in zones:
+                if resolved in zone.responses:
+                    problems.append(Problem(f"responses[{index}]", f"{name!r} selects {resolved!r}, a position of "
+                                                                   f"the zone responses[{zone.index}]; remove one"))
+        return problems
+
+    @property
+    def zones(self) -> tuple[Zone, ...]:
+        """The zone selectors of ``responses`` with their expansion, in written order."""
+        return self._zones
+
+    def zone_of(self, selector: str) -> Zone | None:
+        """The zone written as ``selector``, or None."""
+        return next((z for z in self._zones if z.selector == selector), None)
+
+    @property
+    def written_responses(self) -> list[str]:
+        """``responses`` as written (zone selectors unexpanded)."""
+        return list(self._written_responses if self._written_responses is not None else self.responses)
+
+    def _check_response(self, where: str, name: str, base: dict) -> list[Problem]:
         try:
             variable, target = parse_response(name)
         except ValueError as error:
@@ -583,10 +709,10 @@ class StudySpec(_ByModel):
                     problems.append(Problem(where, f"no response is a {name}; add one, e.g. '{name}:car1.wheelset1"
                                                    f"{'.left' if self.model == '3d' else ''}'"))
                 kind = name
-            elif name in self.responses:
+            elif name in self.responses or self.zone_of(name) is not None:
                 kind = parse_response(name)[0]
             else:
-                problems.append(Problem(where, "is neither one of the responses, a per-wheel variable "
+                problems.append(Problem(where, "is neither one of the responses (or zone selectors), a per-wheel variable "
                                                f"({', '.join(LIMIT_VARIABLES)}) nor a ride index"))
                 continue
             side = limit.side or DEFAULT_LIMIT_SIDE[kind]
@@ -749,8 +875,11 @@ class StudySpec(_ByModel):
 
     # ------------------------------------------------------------------ identity
     def canonical_json(self) -> str:
-        """The spec with every default filled in, as compact JSON with sorted keys."""
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False)
+        """The spec with every default filled in, as compact JSON with sorted keys (``responses``
+        as written: a zone selector stays one entry)."""
+        data = self.model_dump(mode="json")
+        data["responses"] = self.written_responses
+        return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
     def spec_hash(self) -> str:
         """SHA-256 of :meth:`canonical_json` (hex)."""

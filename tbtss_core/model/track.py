@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tbtss_core.model.sparse import SparsePattern
-from tbtss_core.names import TRACK_DOF_PATTERN
+from tbtss_core.names import TRACK_DOF_PATTERN, track_dof_name
 
 #: Names of the random parameter types (fields) and the spec values they replace.
 FIELD_TYPES = {
@@ -396,8 +396,7 @@ class TrackModel(FieldsAlongTrack):
             x_actual = (lay.first_sleeper + i) * lay.sleeper_spacing
             dofs = np.array([getattr(self, kind)[i]])
             weights = np.ones(1)
-        # positions are multiples of L_x/2 (4 decimals by default): round ties consistently upwards
-        return f"{kind}.z@x={x_actual + 1e-9:.3f}", dofs, weights, float(x_actual)
+        return track_dof_name(f"{kind}.z", x_actual), dofs, weights, float(x_actual)
 
 
 def _spring_entries(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -49,7 +49,7 @@ import numpy as np
 
 from tbtss_core.model.sparse import SparsePattern
 from tbtss_core.model.track import FIELD_TYPES, FieldsAlongTrack, TrackLayout, _beam_element, hermite_shape
-from tbtss_core.names import TRACK_DOF_PATTERN_3D
+from tbtss_core.names import TRACK_DOF_PATTERN_3D, track_dof_name
 
 SQRT_HALF = math.sqrt(0.5)
 #: Systems of the state vector, in order.
@@ -516,5 +516,5 @@ class Track3DModel(FieldsAlongTrack):
                 y_a = self.ballast_y_a if kind == "ballast" else self.subgrade_y_a
                 dofs, weights = [y_a[i]], [SQRT_HALF]
         label = f"{kind}.{side}" if side else kind
-        return (f"{label}.{what}@x={x_actual + 1e-9:.3f}", np.asarray(dofs, dtype=np.int64),
+        return (track_dof_name(f"{label}.{what}", x_actual), np.asarray(dofs, dtype=np.int64),
                 np.asarray(weights, dtype=float), float(x_actual))
