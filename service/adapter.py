@@ -61,6 +61,7 @@ class Problem:
     path: str
     message: str
     limit: str | None = None
+    estimate: dict | None = None
 
 
 class SpecRejected(Exception):
@@ -615,7 +616,8 @@ class StudyService:
             raise SpecRejected([Problem("", f"the spec's sizes cannot be checked against the limits: "
                                             f"{_describe(error)}")], "the spec is over a limit") from None
         if over:
-            raise SpecRejected([Problem(p.path, p.message, p.limit) for p in over], "the spec is over a limit")
+            raise SpecRejected([Problem(p.path, p.message, p.limit, p.estimate) for p in over],
+                               "the spec is over a limit")
         free = self.store_health.free_bytes
         needed = estimate_cost(spec).store_bytes
         if free is not None and needed > free - self.settings.min_free_bytes:

@@ -236,7 +236,8 @@ def _add_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(SpecRejected)
     async def spec_rejected(request: Request, error: SpecRejected):
-        return _problem_report(422, error.detail, [{"path": p.path, "message": p.message, "limit": p.limit}
+        return _problem_report(422, error.detail, [{"path": p.path, "message": p.message, "limit": p.limit,
+                                                    **({"estimate": p.estimate} if p.estimate else {})}
                                                    for p in error.problems])
 
     @app.exception_handler(TooManyStudies)

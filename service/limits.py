@@ -12,7 +12,16 @@ find out. The estimate is an upper bound of the right order, not a prediction to
 - a worker's memory for one point = the model plus the recorded histories of that point
   (steps × recorded columns × 8 bytes, at the rate they are recorded);
 - store size = points × stored steps × stored columns × 8 bytes for the point groups (display rate,
-  and full rate for PDEM), plus the PDF grids (responses × display steps × bins), uncompressed.
+  and full rate for PDEM), plus the PDF grids (responses × display steps × bins), the zones'
+  statistics along position (4 × positions × display steps, and positions × points), uncompressed;
+- a worker's memory for one analysis task = the largest of: the full-rate histories of one
+  response and its rate over every point that a PDEM (or zone) task reads (2 × points × steps),
+  the same again for the running maximum and its increments of an extreme-value or zone task, and
+  the PDF grid it writes (display steps × bins); a Monte Carlo task's display histories of one
+  response (samples × display steps).
+
+This replaces a count of responses (64, before zone selectors made 98 pads one response name):
+a study is refused for what it would cost, with the estimate in the answer.
 """
 
 from __future__ import annotations
@@ -40,6 +49,8 @@ class LimitExceeded:
     limit: str
     path: str
     message: str
+    estimate: dict[str, int] | None = None
+    """The cost estimate (:meth:`CostEstimate.as_dict`) when the limit is one of its figures."""
 
 
 @dataclass(frozen=True)
@@ -56,10 +67,15 @@ class CostEstimate:
     """Memory of a worker while it simulates one point (model and recorded histories)."""
     store_bytes: int
     """Size of the study's store, uncompressed."""
+    analysis_bytes: int = 0
+    """Memory of a worker while it runs the largest analysis task (one response's PDEM, a zone)."""
+    responses: int = 0
+    """Responses once the zone selectors are expanded."""
 
     def as_dict(self) -> dict[str, int]:
         return {"dofs": self.n_dof, "steps_per_point": self.n_steps, "model_bytes": self.model_bytes,
-                "worker_bytes_per_point": self.point_bytes, "store_bytes": self.store_bytes}
+                "worker_bytes_per_point": self.point_bytes, "store_bytes": self.store_bytes,
+                "worker_bytes_per_analysis_task": self.analysis_bytes, "responses": self.responses}
 
 
 def _mib(n: float) -> str:
@@ -131,7 +147,17 @@ def estimate_cost(spec: StudySpec) -> CostEstimate:
     if full_rate:
         store_bytes += spec.n_points * (steps + 1) * 3 * responses * VALUE_BYTES
         store_bytes += responses * display_steps * spec.pdem.pdf_bins * VALUE_BYTES
-    return CostEstimate(n_dof, steps, int(model_bytes), int(point_bytes), int(store_bytes))
+    positions = sum(len(zone.responses) for zone in spec.zones)
+    store_bytes += positions * (4 * display_steps + spec.n_points) * VALUE_BYTES
+    analysis_bytes = 0
+    if full_rate:
+        # z and Ż of one response over every point, the running maximum and its increments, the PDF grid
+        analysis_bytes = 4 * spec.n_points * (steps + 1) * VALUE_BYTES \
+            + display_steps * (spec.pdem.pdf_bins + 1) * VALUE_BYTES
+    elif spec.analysis in ("mcs", "verification") or spec.zones:
+        analysis_bytes = 2 * spec.n_simulations * display_steps * VALUE_BYTES
+    return CostEstimate(n_dof, steps, int(model_bytes), int(point_bytes), int(store_bytes),
+                        int(MODEL_BASE_BYTES + analysis_bytes), len(spec.responses))
 
 
 def check_limits(spec: StudySpec, settings: Settings) -> list[LimitExceeded]:
@@ -157,27 +183,29 @@ def check_limits(spec: StudySpec, settings: Settings) -> list[LimitExceeded]:
         found.append(LimitExceeded("max_time_steps", "solver.dt",
                                    f"{shown} time steps per point, more than the limit max_time_steps = "
                                    f"{settings.max_time_steps}"))
-    recorded = len(spec.recorded_dofs()) + len(spec.recorded_wheels())
-    if recorded > settings.max_recorded_dofs:
-        found.append(LimitExceeded("max_recorded_dofs", "responses",
-                                   f"{recorded} recorded DOFs and wheels, more than the limit max_recorded_dofs = "
-                                   f"{settings.max_recorded_dofs}"))
     if found:   # the estimate below assumes sizes within the limits above
         return found
     cost = estimate_cost(spec)
+    estimate = cost.as_dict()
     if cost.n_dof > settings.max_model_dofs:
         found.append(LimitExceeded("max_model_dofs", "track",
                                    f"the model would have about {cost.n_dof:,} DOFs (track length "
                                    f"{spec.simulation_spec().run_in() + spec.track.zone_length + spec.simulation_spec().run_out():,.0f} m), "
-                                   f"more than the limit max_model_dofs = {settings.max_model_dofs:,}"))
+                                   f"more than the limit max_model_dofs = {settings.max_model_dofs:,}", estimate))
     if cost.point_bytes > settings.max_worker_bytes:
         found.append(LimitExceeded("max_worker_bytes", "track",
                                    f"a worker would need about {_mib(cost.point_bytes)} per point (model "
                                    f"{_mib(cost.model_bytes)}, {cost.n_dof:,} DOFs), more than the limit "
-                                   f"max_worker_bytes = {_mib(settings.max_worker_bytes)}"))
+                                   f"max_worker_bytes = {_mib(settings.max_worker_bytes)}", estimate))
+    if cost.analysis_bytes > settings.max_worker_bytes:
+        found.append(LimitExceeded("max_worker_bytes", _points_path(spec),
+                                   f"an analysis task would need about {_mib(cost.analysis_bytes)} (the full-rate "
+                                   f"histories of one response over {spec.n_points} points × {cost.n_steps:,} "
+                                   f"steps), more than the limit max_worker_bytes = "
+                                   f"{_mib(settings.max_worker_bytes)}", estimate))
     if cost.store_bytes > settings.max_store_bytes:
-        found.append(LimitExceeded("max_store_bytes", _points_path(spec),
+        found.append(LimitExceeded("max_store_bytes", "responses" if spec.zones else _points_path(spec),
                                    f"the study would store about {_mib(cost.store_bytes)} ({n} points × "
-                                   f"{cost.n_steps:,} steps), more than the limit max_store_bytes = "
-                                   f"{_mib(settings.max_store_bytes)}"))
+                                   f"{cost.n_steps:,} steps × {cost.responses} responses), more than the limit "
+                                   f"max_store_bytes = {_mib(settings.max_store_bytes)}", estimate))
     return found

@@ -18,6 +18,10 @@ name                    what                                                    
                         exceedance
 ``sensitivity-K``       max|response| and Δ (Eq. 25) per level and factor           sensitivity
                         (Figs 10c, 11)
+``envelope-N``          a zone's envelope along x: the mean and bounds over the     zone selectors
+                        window, the running maximum's mean and bounds, and with a   (all but
+                        limit its exceedance probability at each position           sensitivity)
+                        (N: the zone's index among the zones, group zones/<N + 1>)
 ======================  ==========================================================  ==================
 
 Displayed units: displacements in mm and forces in kN (axis labels say so); everything else SI.
@@ -90,6 +94,10 @@ def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
                 add("extreme", k, "Extreme value distribution and exceedance", "")
         if analysis == "sensitivity" and study.stage_done("sensitivity", 0):
             add("sensitivity", k, "Sensitivity of the peak per level", "Figs 10c, 11")
+    for n, zone in enumerate(study.spec.zones):
+        if study.stage_done("zones", n):
+            name = f"envelope-{n}"
+            plots[name] = PlotInfo(name, f"Envelope along x: {zone.selector}", zone.selector, "")
     return plots
 
 
@@ -444,6 +452,49 @@ def _sensitivity(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
     return fig
 
 
+def _envelope(study: StoredStudy, n: int, info: PlotInfo) -> Figure:
+    from workers.zones import group_name
+
+    zone = store.open_group(study.path, group_name(n)).drop_vars(["mean", "std", "lower", "upper"]).load()
+    factor, unit = _scale(str(zone.attrs["units"]))
+    x = zone.position.values
+    scale = {"both": "|z|", "upper": "z", "lower": "-z"}[str(zone.attrs["side"])]
+    limited = "exceedance_probability" in zone
+    fig = _figure(10, 8.5 if limited else 6.0)
+    axes = fig.subplots(3 if limited else 2, 1, sharex=True)
+    top, middle = axes[0], axes[1]
+    top.fill_between(x, zone.lower_min.values * factor, zone.upper_max.values * factor, color="C0", alpha=0.2,
+                     label=f"bounds over the window (p_target = {zone.attrs['p_target']:g})")
+    top.plot(x, zone.mean_max.values * factor, color="C0", label="largest mean")
+    top.plot(x, zone.mean_min.values * factor, color="C0", ls="--", label="smallest mean")
+    top.set(ylabel=f"{zone.attrs['variable']} [{unit}]", title="envelope of the statistics over the window")
+    middle.fill_between(x, zone.maximum_lower.values * factor, zone.maximum_upper.values * factor, color="C1",
+                        alpha=0.25, label="bounds of W")
+    middle.plot(x, zone.maximum_mean.values * factor, color="C1", label="mean of W")
+    limit = zone.attrs.get("limit")
+    if limited and limit != "none":
+        value = float(limit) * factor * (-1.0 if zone.attrs["side"] == "lower" else 1.0)
+        middle.axhline(value, color="C3", lw=1.0, label=f"limit on {scale}")
+    middle.set(ylabel=f"W = max {scale} [{unit}]", title="running maximum over the window at each position")
+    if limited:
+        bottom = axes[2]
+        floor = 1e-4
+        p = zone.exceedance_probability.values
+        bottom.errorbar(x, np.maximum(p, floor), yerr=zone.standard_error.values, fmt="o", ms=3, color="C3",
+                        label="points (± binomial error)")
+        if np.isfinite(zone.pdem_exceedance.values).any():
+            bottom.plot(x, np.maximum(zone.pdem_exceedance.values, floor), color="C2", label="GDEE of W")
+        bottom.set_yscale("log")
+        bottom.set_ylim(floor * 0.5, 2.0)
+        bottom.set(ylabel="P(W beyond the limit)", title="exceedance probability at each position")
+    axes[-1].set_xlabel("x from the start of the random zone [m]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(info.title)
+    return fig
+
+
 _DRAW: dict[str, Callable[[StoredStudy, int, PlotInfo], Figure]] = {
     "histories": _histories,
     "statistics": _statistics,
@@ -452,4 +503,5 @@ _DRAW: dict[str, Callable[[StoredStudy, int, PlotInfo], Figure]] = {
     "pdem-vs-mcs": _pdem_vs_mcs,
     "extreme": _extreme,
     "sensitivity": _sensitivity,
+    "envelope": _envelope,
 }

@@ -91,6 +91,9 @@ class Problem(BaseModel):
                                   "'' for the document as a whole.")
     message: str
     limit: str | None = Field(None, description="The limit exceeded (its setting, env TBTSS_<LIMIT>), if any.")
+    estimate: dict[str, int] | None = Field(
+        None, description="The cost estimate the limit was checked against (DOFs, steps, model, worker and store "
+        "bytes, responses once the zones are expanded), for a limit of the estimate.")
 
 
 class ProblemReport(BaseModel):

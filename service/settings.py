@@ -35,7 +35,6 @@ class Settings(BaseSettings):
     max_points: int = Field(20_000, ge=0, description="Simulations per study (a verification counts both sets).")
     max_duration: float = Field(20.0, ge=0, description="Simulated time of one point, s.")
     max_time_steps: int = Field(1_000_000, ge=0, description="Time steps of one point (duration / dt).")
-    max_recorded_dofs: int = Field(64, ge=0, description="Recorded DOFs and wheels of a study.")
     max_body_bytes: int = Field(1_000_000, ge=1, description="Size of a request body, bytes.")
     max_active_studies: int = Field(4, ge=0, description="Studies queued or running at once.")
     max_model_dofs: int = Field(1_000_000, ge=1, description="DOFs of a study's model (counted from the track "

@@ -33,7 +33,7 @@ PAD = {"random": ["k_pc"], "k_pc": {"mean": 79e6, "std": 8.5e6, "shared": True}}
 PNG = b"\x89PNG\r\n\x1a\n"
 #: Limits of the main server (small, so that the tests can cross each one).
 LIMITS = {"TBTSS_MAX_POINTS": "40", "TBTSS_MAX_DURATION": "3", "TBTSS_MAX_TIME_STEPS": "40000",
-          "TBTSS_MAX_RECORDED_DOFS": "6", "TBTSS_MAX_BODY_BYTES": "20000", "TBTSS_MAX_ACTIVE_STUDIES": "1"}
+          "TBTSS_MAX_STORE_BYTES": str(200 * 2**20), "TBTSS_MAX_BODY_BYTES": "20000", "TBTSS_MAX_ACTIVE_STUDIES": "1"}
 #: Event-loop callbacks of the API using more CPU than this (or 20 times it in wall time) are logged
 #: by the service's loop watch, and fail the test.
 LOOP_BUDGET = 0.1
@@ -359,8 +359,13 @@ def test_specs_over_a_limit_are_refused_naming_the_limit(api, quick, small_study
                                   "message": "41 simulations, more than the limit max_points = 40"}
     assert limit_of({**spec, "track": {"end_after_zone": 100.0}})["limit"] == "max_duration"
     assert limit_of({**spec, "solver": {"dt": 2e-5}})["limit"] == "max_time_steps"
-    dofs = [f"displacement:{part}.z@x={x}" for part in ("rail", "sleeper", "ballast", "subgrade") for x in (10, 30)]
-    assert limit_of({**spec, "responses": dofs})["limit"] == "max_recorded_dofs"
+    # no count of responses: a 98-pad zone is refused for its estimated store (with the estimate)
+    zone = small_study(analysis="pdem", random_parameters=PAD, design={"method": "gp", "n": 40},
+                       track={**small_study()["track"], "zone_sections": 6},
+                       responses=["displacement:rail.z@x=0..59.6", "acceleration:car1.body.z"])
+    refused = limit_of(zone)
+    assert refused["limit"] == "max_store_bytes" and refused["path"] == "responses", refused
+    assert refused["estimate"]["responses"] == 98 and refused["estimate"]["store_bytes"] > 200 * 2**20
     padded = json.dumps(spec).encode() + b" " * 20_001
     assert limit_of(content=padded)["limit"] == "max_body_bytes"
     assert stored_studies(api) == before

@@ -48,13 +48,42 @@ def test_limits_measure_the_spec_as_the_spec_defines_it(small_study):
     steps = int(np.ceil(travel / (speed * spec.solver.dt) - 1e-9))
     duration = steps * spec.solver.dt
     assert (spec.n_steps, spec.run_duration()) == (steps, duration)
-    exact = Settings(max_points=16, max_duration=duration, max_time_steps=steps, max_recorded_dofs=3)
-    assert check_limits(spec, exact) == []                    # 7 + 9 simulations; 2 DOFs and 1 wheel
-    over = check_limits(spec, Settings(max_points=15, max_duration=duration * 0.99, max_time_steps=steps - 1,
-                                       max_recorded_dofs=2))
+    exact = Settings(max_points=16, max_duration=duration, max_time_steps=steps)
+    assert check_limits(spec, exact) == []                    # 7 + 9 simulations
+    over = check_limits(spec, Settings(max_points=15, max_duration=duration * 0.99, max_time_steps=steps - 1))
     assert [(o.limit, o.path) for o in over] == [("max_points", "design.n"), ("max_duration", "track"),
-                                                 ("max_time_steps", "solver.dt"), ("max_recorded_dofs", "responses")]
+                                                 ("max_time_steps", "solver.dt")]
     assert "16 simulations" in over[0].message
+
+
+def test_a_zone_is_refused_by_its_estimated_store_size_not_by_a_count_of_responses(small_study):
+    """No cap of 64 responses: a 98-pad zone passes unless its estimate is over a byte limit, and the
+    refusal carries the estimate; the zone's part of the estimate is its positions' arrays."""
+    from service.limits import VALUE_BYTES, estimate_cost
+
+    def spec_of(x_end: float):
+        return validate_spec(small_study(analysis="pdem", random_parameters=PAD, design={"method": "gp", "n": 7},
+                                         track={**small_study()["track"], "zone_sections": 6},
+                                         responses=[f"displacement:rail.z@x=0..{x_end}", "acceleration:car1.body.z"]))
+
+    big = spec_of(59.6)                                       # 0, 0.615 … 59.655 m: 98 pads
+    assert len(big.zones[0].responses) == 97 and len(big.responses) == 98
+    cost = estimate_cost(big)
+    assert cost.responses == 98
+    assert check_limits(big, Settings(max_store_bytes=cost.store_bytes, max_worker_bytes=cost.point_bytes
+                                      + cost.analysis_bytes)) == []
+    (over,) = check_limits(big, Settings(max_store_bytes=cost.store_bytes - 1))
+    assert (over.limit, over.path) == ("max_store_bytes", "responses") and over.estimate == cost.as_dict()
+    assert "98 responses" in over.message
+    # one pad more: its full-rate histories (3 variables), PDF grid and zone arrays, nothing else
+    small, one_more = estimate_cost(spec_of(59.0)), estimate_cost(spec_of(59.6))
+    display = big.n_steps // big.display_decimation + 1
+    per_position = (7 * (big.n_steps + 1) * 3 + display * big.pdem.pdf_bins + 7 * display * 1
+                    + 4 * display + 7) * VALUE_BYTES
+    assert one_more.store_bytes - small.store_bytes == per_position
+    (memory,) = check_limits(big, Settings(max_worker_bytes=cost.analysis_bytes - 1,
+                                           max_store_bytes=cost.store_bytes))
+    assert memory.limit == "max_worker_bytes" and memory.path == "design.n" and "analysis task" in memory.message
 
 
 # --------------------------------------------------------------------------- registry

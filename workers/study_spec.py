@@ -48,8 +48,8 @@ from tbtss_core.names import (  # noqa: F401  (re-exported: the workers' and the
     check_wheel_name,
     expand_zone,
     parse_response,
-    track_dof_name,
     response_units,
+    track_dof_name,
     zone_parts,
 )
 from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters
