@@ -78,12 +78,14 @@ def test_a_zone_is_refused_by_its_estimated_store_size_not_by_a_count_of_respons
     # one pad more: its full-rate histories (3 variables), PDF grid and zone arrays, nothing else
     small, one_more = estimate_cost(spec_of(59.0)), estimate_cost(spec_of(59.6))
     display = big.n_steps // big.display_decimation + 1
-    per_position = (7 * (big.n_steps + 1) * 3 + display * big.pdem.pdf_bins + 7 * display * 1
+    # (the display arrays of both stored variables, displacement and acceleration, span every DOF)
+    per_position = (7 * (big.n_steps + 1) * 3 + display * big.pdem.pdf_bins + 7 * display * 2
                     + 4 * display + 7) * VALUE_BYTES
     assert one_more.store_bytes - small.store_bytes == per_position
-    (memory,) = check_limits(big, Settings(max_worker_bytes=cost.analysis_bytes - 1,
-                                           max_store_bytes=cost.store_bytes))
-    assert memory.limit == "max_worker_bytes" and memory.path == "design.n" and "analysis task" in memory.message
+    over = check_limits(big, Settings(max_worker_bytes=cost.analysis_bytes - 1, max_store_bytes=cost.store_bytes))
+    (memory,) = [o for o in over if "analysis task" in o.message]
+    assert memory.limit == "max_worker_bytes" and memory.path == "design.n" and memory.estimate == cost.as_dict()
+    assert {o.limit for o in over} == {"max_worker_bytes"}
 
 
 # --------------------------------------------------------------------------- registry
