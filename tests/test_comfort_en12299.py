@@ -48,3 +48,47 @@ def test_the_95th_percentile_is_over_the_blocks():
     assert block_rms_p95(z, DT, "Wb") == pytest.approx(np.percentile(amplitudes * gain, 95), rel=0.03)
     with pytest.raises(ValueError, match="shorter than one 5 s block"):
         block_rms_p95(z[:900], DT, "Wb")
+
+
+# --------------------------------------------------------------------------- as a ride index of a study
+def long_run(small_study, **overrides):
+    """The small study at 100 km/h over a track long enough for one 5 s block (5.3 s of run)."""
+    track = {**small_study()["track"], "end_after_zone": 100.0}
+    return small_study(speed_kmh=100.0, track=track, **overrides)
+
+
+def test_n_mv_is_validated_with_its_field_paths(small_study):
+    from workers.study_spec import SpecError, validate_spec
+
+    with pytest.raises(SpecError) as info:
+        validate_spec(small_study(ride_indices=["en12299:car1.body", "en12299:car1.bogie1"],
+                                  output={"decimation": 30}))
+    found = {p.path: p.message for p in info.value.problems}
+    assert "holds no 5 s block" in found["ride_indices[0]"]
+    assert "not a ride index" in found["ride_indices[1]"] and "en12299:car1.body" in found["ride_indices[1]"]
+    assert "100 Hz" in found["output"]
+    with pytest.raises(SpecError) as info:
+        validate_spec(long_run(small_study, model="3d", responses=["acceleration:car1.body.z"],
+                               ride_indices=["en12299:car1.body"]))
+    assert "add 'acceleration:car1.body.y'" in {p.path: p.message for p in info.value.problems}["ride_indices[0]"]
+    spec = validate_spec(long_run(small_study, ride_indices=["en12299:car1.body"], limits={"en12299:car1.body": 1.0}))
+    assert spec.limit_settings()["en12299:car1.body"] == (1.0, "upper")
+
+
+def test_a_study_stores_n_mv_and_its_exceedance(small_study, tmp_path):
+    import xarray as xr
+
+    from workers import runner
+
+    data = long_run(small_study, ride_indices=["en12299:car1.body"], limits={"en12299:car1.body": 0.05})
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed", outcome.summary
+    points = xr.open_zarr(outcome.path, group="points", consolidated=False).load()
+    rides = xr.open_zarr(outcome.path, group="ride_indices", consolidated=False).load()
+    limits = xr.open_zarr(outcome.path, group="limits", consolidated=False).load()
+    a = points.acceleration.sel(dof="car1.body.z").values
+    dt = float(points.time.values[1] - points.time.values[0])
+    expected = comfort_index_nmv({"z": a}, dt)
+    value = float(rides.value.sel(index="en12299:car1.body").values[0])
+    assert value == pytest.approx(float(expected[0]), rel=1e-12) and 0 < value < 5
+    assert float(limits.exceedance_probability.sel(limit="en12299:car1.body")) == float(value > 0.05)

@@ -23,11 +23,19 @@ import numpy as np
 import xarray as xr
 
 from tbtss_core.analysis.comfort import sperling_index
+from tbtss_core.analysis.en12299 import comfort_index_nmv
 from tbtss_core.analysis.limits import exceedance_from_maxima, passage_maximum, side_value
 from tbtss_core.probability import extreme_value_distribution
 from workers import store
 from workers.context import Layout, StudyContext, layout_for
-from workers.study_spec import LIMIT_VARIABLES, RIDE_INDEX_PATTERN, StudySpec, parse_response, response_units
+from workers.study_spec import (
+    EN12299_PATTERN,
+    LIMIT_VARIABLES,
+    RIDE_INDEX_PATTERN,
+    StudySpec,
+    parse_response,
+    response_units,
+)
 
 #: Steps of the virtual process W·τ whose GDEE gives the density of a scalar (a ride index).
 SCALAR_STEPS = 100
@@ -64,6 +72,15 @@ def ride_index_values(path: Path, layout: Layout, ok: np.ndarray) -> dict[str, n
     window = spec.ride_window or (0.0, float(layout.display_time[-1]))
     cut = _window_slice(layout.display_time, window)
     for name in spec.ride_indices:
+        comfort = EN12299_PATTERN.match(name)
+        if comfort:   # N_MV of the body's floor accelerations (z, and y in 3D)
+            floor = {}
+            for direction in ("z", "y") if spec.model == "3d" else ("z",):
+                variable, index = layout.response_index(layout.requested_to_resolved[
+                    f"acceleration:{comfort.group(1)}.{direction}"])
+                floor[direction] = store.read_array(path, "points", variable, (slice(None), cut, index))[ok]
+            out[name] = comfort_index_nmv(floor, layout.dt * layout.decimation)
+            continue
         dof, direction = RIDE_INDEX_PATTERN.match(name).groups()
         response = layout.requested_to_resolved[f"acceleration:{dof}"]
         variable, index = layout.response_index(response)
@@ -109,15 +126,15 @@ def limits_task(ctx: StudyContext, index: int = 0, *_after: Any, skip_done: bool
                 pdem_mean[i], pdem_std[i] = result.mean, result.std
         window = spec.ride_window or (0.0, float(layout.display_time[-1]))
         dataset = xr.Dataset({
-            "value": (("index", "point"), values, {"units": "1", "long_name": "Sperling ride index Wz of the point"}),
-            "mean": (("index",), mean, {"units": "1", "long_name": "probability-weighted mean of Wz over the points"}),
-            "std": (("index",), std, {"units": "1", "long_name": "probability-weighted std of Wz over the points"}),
-            "pdem_mean": (("index",), pdem_mean, {"units": "1", "long_name": "mean of the GDEE density of Wz"}),
-            "pdem_std": (("index",), pdem_std, {"units": "1", "long_name": "std of the GDEE density of Wz"}),
+            "value": (("index", "point"), values, {"units": "1", "long_name": "ride index of the point (Sperling's Wz; EN 12299's N_MV)"}),
+            "mean": (("index",), mean, {"units": "1", "long_name": "probability-weighted mean of the index over the points"}),
+            "std": (("index",), std, {"units": "1", "long_name": "probability-weighted std of the index over the points"}),
+            "pdem_mean": (("index",), pdem_mean, {"units": "1", "long_name": "mean of the GDEE density of the index"}),
+            "pdem_std": (("index",), pdem_std, {"units": "1", "long_name": "std of the GDEE density of the index"}),
         }, coords={"index": ("index", np.array(names, dtype=object), {"units": "1", "long_name": "ride index"}),
                    "point": point_coord})
-        dataset.attrs.update({"long_name": "ride indices per point (Sperling's Wz, 0.5-40 Hz)",
-                              "window": list(window), "method": "tbtss_core.analysis.comfort.sperling_index"})
+        dataset.attrs.update({"long_name": "ride indices per point (Sperling's Wz, 0.5-40 Hz; EN 12299 N_MV, 5 s blocks)",
+                              "window": list(window), "method": "tbtss_core.analysis.comfort.sperling_index, tbtss_core.analysis.en12299.comfort_index_nmv"})
         store.write_template(path, "ride_indices", dataset)
     settings = spec.limit_settings()
     if settings:
@@ -131,7 +148,7 @@ def limits_task(ctx: StudyContext, index: int = 0, *_after: Any, skip_done: bool
         units = []
         for i, name in enumerate(names):
             value, side = settings[name]
-            if name.startswith("sperling:"):
+            if name in indices:
                 maxima = indices[name]
                 units.append("1")
                 virtual = maxima[:, None] * np.linspace(0.0, 1.0, SCALAR_STEPS + 1)[None, :]

@@ -258,11 +258,15 @@ class PdemSpec(BaseModel):
 # ---------------------------------------------------------------------- ride indices and limits
 #: Ride indices a study can compute, ``INDEX:DOF`` (Sperling's Wz of the DOF's acceleration).
 RIDE_INDEX_PATTERN = re.compile(r"^sperling:(car\d+\.(?:body|bogie[12])\.(z|y))$")
+#: EN 12299's mean comfort N_MV of a car body's floor accelerations (z; and y in 3D).
+EN12299_PATTERN = re.compile(r"^en12299:(car\d+\.body)\Z")
+#: The display interval N_MV needs (its weightings' band ends at 100 Hz), s.
+EN12299_MAX_INTERVAL = 1 / 200
 #: Per-wheel variables a limit may name alone: it then covers every response of that variable.
 LIMIT_VARIABLES = WHEEL_VARIABLES
 #: The side a limit is on by default: magnitudes for motions, upwards for forces, ratios, indices.
 DEFAULT_LIMIT_SIDE = {"displacement": "both", "velocity": "both", "acceleration": "both",
-                      **dict.fromkeys(WHEEL_VARIABLES, "upper"), "sperling": "upper"}
+                      **dict.fromkeys(WHEEL_VARIABLES, "upper"), "sperling": "upper", "en12299": "upper"}
 
 
 class LimitSpec(BaseModel):
@@ -669,14 +673,38 @@ class StudySpec(_ByModel):
                                             f"{self.analysis}"))
         return problems
 
+    def _check_en12299(self, where: str, body: str, duration: float) -> list[Problem]:
+        """N_MV needs the body's floor accelerations (z; y too in 3D), one 5 s block in the window and
+        a display rate that holds the weightings' band (to 100 Hz)."""
+        problems = []
+        for direction in ("z", "y") if self.model == "3d" else ("z",):
+            if f"acceleration:{body}.{direction}" not in self.responses:
+                problems.append(Problem(where, f"add 'acceleration:{body}.{direction}' to responses (N_MV is "
+                                               "computed from its stored history)"))
+        window = self.ride_window or (0.0, duration)
+        if window[1] - window[0] < 5.0 - 1e-9:
+            problems.append(Problem(where, f"N_MV takes the 95th percentile of 5 s rms values; the ride window "
+                                           f"({window[1] - window[0]:.3g} s) holds no 5 s block (lengthen "
+                                           "track.end_after_zone or ride_window; the standard uses 5 min)"))
+        interval = self.solver.dt * self.display_decimation
+        if interval > EN12299_MAX_INTERVAL + 1e-12:
+            problems.append(Problem("output", f"the display interval {interval:g} s does not resolve EN 12299's "
+                                              f"weightings up to 100 Hz; use at most {EN12299_MAX_INTERVAL:g} s"))
+        return problems
+
     def _check_limits(self, duration: float) -> list[Problem]:
         problems = []
         for index, name in enumerate(self.ride_indices):
             where = f"ride_indices[{index}]"
+            comfort = EN12299_PATTERN.match(name)
+            if comfort:
+                problems += self._check_en12299(where, comfort.group(1), duration)
+                continue
             match = RIDE_INDEX_PATTERN.match(name)
             if not match:
-                problems.append(Problem(where, f"{name!r} is not a ride index such as 'sperling:car1.body.z' (vertical) "
-                                               "or 'sperling:car1.body.y' (lateral, 3D)"))
+                problems.append(Problem(where, f"{name!r} is not a ride index such as 'sperling:car1.body.z' (vertical), "
+                                               "'sperling:car1.body.y' (lateral, 3D) or 'en12299:car1.body' "
+                                               "(EN 12299 mean comfort N_MV)"))
                 continue
             if match.group(2) == "y" and self.model != "3d":
                 problems.append(Problem(where, "the lateral index needs model: '3d'"))
@@ -700,10 +728,10 @@ class StudySpec(_ByModel):
         for name, given in self.limits.items():
             where = f"limits.{name}"
             limit = given if isinstance(given, LimitSpec) else LimitSpec(value=given)
-            if name.startswith("sperling:"):
+            if name.startswith(("sperling:", "en12299:")):
                 if name not in self.ride_indices:
                     problems.append(Problem(where, f"list {name!r} in ride_indices"))
-                kind = "sperling"
+                kind = name.partition(":")[0]
             elif name in LIMIT_VARIABLES:
                 if not any(parse_response(r)[0] == name for r in self.responses):
                     problems.append(Problem(where, f"no response is a {name}; add one, e.g. '{name}:car1.wheelset1"
@@ -730,7 +758,8 @@ class StudySpec(_ByModel):
         out = {}
         for name, given in sorted(self.limits.items()):
             limit = given if isinstance(given, LimitSpec) else LimitSpec(value=given)
-            kind = "sperling" if name.startswith("sperling:") else name if name in LIMIT_VARIABLES \
+            kind = name.partition(":")[0] if name.startswith(("sperling:", "en12299:")) \
+                else name if name in LIMIT_VARIABLES \
                 else parse_response(name)[0]
             out[name] = (float(limit.value), limit.side or DEFAULT_LIMIT_SIDE[kind])
         return out
