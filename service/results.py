@@ -306,20 +306,32 @@ def points_table(study: StoredStudy, group: str = "points") -> dict[str, Any]:
 GROUPS = ("points", "points_full", "mcs_points", "mcs_points_full", "pdem", "mcs", "comparison", "sensitivity")
 
 
+#: Folders of groups of groups: offered as ``<folder>-<child>`` (``zones-1`` is the group ``zones/1``).
+NESTED_GROUPS = ("zones",)
+
+
 def groups(study: StoredStudy) -> list[str]:
-    """The groups of a study's store (the folders holding a ``zarr.json``, symbolic links left out)."""
+    """The groups of a study's store (the folders holding a ``zarr.json``, symbolic links left out);
+    the zones' groups ``zones/<n>`` as ``zones-<n>`` (one URL path segment)."""
     found = []
     for entry in sorted(os.scandir(study.path), key=lambda e: e.name):
         if entry.is_dir(follow_symlinks=False) and (Path(entry.path) / "zarr.json").is_file():
-            found.append(entry.name)
+            if entry.name in NESTED_GROUPS:
+                children = [c for c in os.scandir(entry.path)
+                            if c.is_dir(follow_symlinks=False) and (Path(c.path) / "zarr.json").is_file()]
+                found += [f"{entry.name}-{c.name}" for c in sorted(children, key=lambda c: (len(c.name), c.name))]
+            else:
+                found.append(entry.name)
     return found
 
 
 def _group(study: StoredStudy, group: str) -> str:
+    """The store path of an offered group name (``zones-1`` → ``zones/1``)."""
     names = groups(study)
     if group not in names:
         raise NotAvailable(f"study {study.study_id} has no group {group!r}; it has {', '.join(names) or 'none yet'}")
-    return group
+    folder, _, child = group.partition("-")
+    return f"{folder}/{child}" if folder in NESTED_GROUPS and child else group
 
 
 def group_netcdf(study: StoredStudy, group: str, target: Path) -> Path:
@@ -350,6 +362,9 @@ def group_zip(study: StoredStudy, group: str, target: Path) -> Path:
         raise links_refused(study.study_id, links)
     with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_STORED) as archive:
         archive.write(study.path / "zarr.json", "zarr.json")
+        if "/" in group:                                   # the parent group of a nested one
+            parent = group.rpartition("/")[0]
+            archive.write(study.path / parent / "zarr.json", f"{parent}/zarr.json")
         for folder, _, files in os.walk(study.path / group):
             for name in sorted(files):
                 path = Path(folder) / name

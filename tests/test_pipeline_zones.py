@@ -165,3 +165,33 @@ def test_the_envelope_plot_is_offered_and_drawn(zone_study):
     assert catalogue["envelope-0"].response == ZONE
     image = plots.render(study, "envelope-0")
     assert image[:8] == plots.PNG_SIGNATURE and len(image) > 20_000
+
+
+def test_the_zone_group_is_offered_for_download(zone_study, tmp_path):
+    from service import results
+
+    outcome, _ = zone_study
+    study = results.open_study(str(outcome.path.parent), outcome.path.name[:-5])
+    assert "zones-1" in results.groups(study) and "zones" not in results.groups(study)
+    netcdf = results.group_netcdf(study, "zones-1", tmp_path / "zone.nc")
+    with xr.open_dataset(netcdf, engine="scipy") as loaded:
+        assert loaded.sizes["position"] == 6 and loaded.attrs["group"] == "zones/1"
+    archive = results.group_zip(study, "zones-1", tmp_path / "zone.zarr.zip")
+    with xr.open_zarr(zarr.storage.ZipStore(archive, mode="r"), group="zones/1", consolidated=False) as loaded:
+        np.testing.assert_array_equal(loaded["mean"].values, open_group(outcome.path, "zones/1")["mean"].values)
+
+
+def test_a_resumed_study_rewrites_a_missing_zone_identically(zone_study):
+    from workers import graph
+
+    outcome, _ = zone_study
+    before = open_group(outcome.path, "zones/1")
+    store.write_region(outcome.path, "stages", {"zones": (("zones_task",), np.zeros(1, dtype=np.int8))},
+                       {"zones_task": slice(0, 1)})
+    import shutil
+
+    shutil.rmtree(outcome.path / "zones" / "1")
+    graph.run_locally(outcome.path)                    # nothing else to do: only the zone runs again
+    after = open_group(outcome.path, "zones/1")
+    xr.testing.assert_identical(before, after)
+    assert bool(store.stage_flags(outcome.path)["zones"][0])
