@@ -130,8 +130,11 @@ def test_the_zone_group_holds_every_position_s_statistics_and_envelope(zone_stud
 
 def test_the_zone_group_is_chunked_for_profiles_and_described_with_units(zone_study):
     outcome, _ = zone_study
+    from workers.zones import zone_chunks
+
     array = zarr.open_array(str(outcome.path / "zones" / "1" / "mean"), mode="r")
-    assert array.chunks[0] == array.shape[0]                  # one time's profile: one chunk
+    assert array.chunks == zone_chunks(*array.shape) == (6, array.shape[1])   # a small zone: one chunk
+    assert zone_chunks(98, 20_001) == (32, 4096)                # 4 chunks a profile, 5 a history
     registry = pint.UnitRegistry()
     with xr.set_options(keep_attrs=True):
         zone = xr.open_zarr(outcome.path, group="zones/1", consolidated=False)

@@ -8,8 +8,8 @@ the task runs again):
 
 - ``mean``, ``std``, ``lower``, ``upper`` (``position``, ``time``): the statistics of every position
   at the display times (PDEM for a PDEM design, the sample statistics for Monte Carlo, the
-  history itself for a deterministic study), chunked so that one time's profile along x is one
-  chunk and one position's history a few;
+  history itself for a deterministic study), chunked (≤ 32 positions × ≤ 2¹⁷ values) so that one
+  time's profile along x and one position's history both read a few chunks;
 - the **envelope along x** (``position``): the extremes over the window of the statistics
   (``mean_max``, ``mean_min``, ``upper_max``, ``lower_min``) and the distribution of each
   position's *running maximum* W = max over the window on the zone's side (|z| for a motion, or the
@@ -38,6 +38,10 @@ from workers.study_spec import StudySpec, Zone, response_units
 
 #: Largest chunk of a (position, time) statistic, values (1 MiB of float64).
 CHUNK_VALUES = 2**17
+#: Positions per chunk: a balance between reading one time's profile (⌈positions / 32⌉ chunks) and
+#: one position's history (⌈times / (2¹⁷ / 32)⌉ chunks); for 98 pads × 20 001 times (load ~20 on
+#: 2 cores) 59 ms and 126 ms, against 40 ms and 438 ms with every position in one chunk.
+POSITION_CHUNK = 32
 #: Statistics stored per position and time.
 STATISTICS = ("mean", "std", "lower", "upper")
 
@@ -61,10 +65,11 @@ def zone_side(spec: StudySpec, zone: Zone) -> tuple[str, float | None]:
     return "both", None
 
 
-def time_chunk(n_positions: int, n_times: int) -> int:
-    """Times per chunk of a (position, time) array: every position of a time in one chunk, at most
-    :data:`CHUNK_VALUES` values, so that a profile is one read and a history ``n_times / chunk``."""
-    return int(max(1, min(n_times, CHUNK_VALUES // max(1, n_positions))))
+def zone_chunks(n_positions: int, n_times: int) -> tuple[int, int]:
+    """(positions, times) per chunk of a (position, time) array: at most :data:`POSITION_CHUNK`
+    positions and :data:`CHUNK_VALUES` values, so that both a profile and a history read few chunks."""
+    positions = max(1, min(n_positions, POSITION_CHUNK))
+    return positions, int(max(1, min(n_times, CHUNK_VALUES // positions)))
 
 
 def _statistics(path: Path, layout: Layout, rows: list[int], ok: np.ndarray) -> tuple[dict[str, np.ndarray], str]:
@@ -167,7 +172,7 @@ def _write(path: Path, index: int, layout: Layout, zone: Zone, names: list[str],
     spec = layout.spec
     units = response_units(names[0])
     npos, nt = len(names), layout.display_time.size
-    chunks = {"position": npos, "time": time_chunk(npos, nt)}
+    chunks = zone_chunks(npos, nt)
     scale = {"both": "|z|", "upper": "z", "lower": "-z"}[side]
     long = {"mean": "mean", "std": "standard deviation", "lower": f"lower interval bound at p_target = "
             f"{spec.pdem.p_target:g}", "upper": f"upper interval bound at p_target = {spec.pdem.p_target:g}"}
@@ -219,7 +224,7 @@ def _write(path: Path, index: int, layout: Layout, zone: Zone, names: list[str],
     }
     dataset = xr.Dataset(data, coords=coords)
     for name in STATISTICS:
-        dataset[name].encoding["chunks"] = (chunks["position"], chunks["time"])
+        dataset[name].encoding["chunks"] = chunks
     dataset.attrs.update({
         "long_name": f"zone {zone.selector}: statistics and envelope along x",
         "selector": zone.selector, "variable": zone.variable, "units": units,
