@@ -198,3 +198,18 @@ def test_a_resumed_study_rewrites_a_missing_zone_identically(zone_study):
     after = open_group(outcome.path, "zones/1")
     xr.testing.assert_identical(before, after)
     assert bool(store.stage_flags(outcome.path)["zones"][0])
+
+
+def test_a_monte_carlo_zone_takes_the_sample_statistics(small_study, tmp_path):
+    data = small_study(analysis="mcs", random_parameters=PAD, mcs={"n_samples": 4, "seed": 3},
+                       responses=["acceleration:car1.body.z", "velocity:ballast.z@x=8..9.9"])
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed", outcome.summary
+    zone = open_group(outcome.path, "zones/1")
+    mcs = open_group(outcome.path, "mcs")
+    assert zone.attrs["statistics_from"].startswith("mcs") and zone.sizes["position"] == 3
+    for j, name in enumerate(zone.response.values):
+        np.testing.assert_array_equal(zone["upper"].values[j], mcs["upper"].sel(response=name).values)
+    assert zone["mean"].attrs["units"] == "m/s" and "exceedance_probability" not in zone
+    # without a limit, W is |z|: its mean is the equal-weight mean of the points' maxima
+    np.testing.assert_allclose(zone.maximum_mean.values, zone.passage_maximum.values.mean(axis=0))
