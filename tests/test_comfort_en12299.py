@@ -92,3 +92,28 @@ def test_a_study_stores_n_mv_and_its_exceedance(small_study, tmp_path):
     value = float(rides.value.sel(index="en12299:car1.body").values[0])
     assert value == pytest.approx(float(expected[0]), rel=1e-12) and 0 < value < 5
     assert float(limits.exceedance_probability.sel(limit="en12299:car1.body")) == float(value > 0.05)
+
+
+@pytest.mark.slow
+def test_n_mv_of_a_pdem_design_has_its_gdee_density_and_exceedance(small_study, tmp_path):
+    import xarray as xr
+
+    from workers import runner
+
+    pad = {"random": ["k_pc"], "k_pc": {"mean": 79e6, "std": 20e6, "shared": True}}
+    data = long_run(small_study, analysis="pdem", random_parameters=pad, design={"method": "gp", "n": 6},
+                    points_per_task=6, ride_indices=["en12299:car1.body"])
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed", outcome.summary
+    rides = xr.open_zarr(outcome.path, group="ride_indices", consolidated=False).load()
+    values = rides.value.values[0]
+    probability = xr.open_zarr(outcome.path, group="points", consolidated=False).probability.values
+    middle = float(np.median(values))
+    data["limits"] = {"en12299:car1.body": middle}
+    again = runner.run_in_process(data, tmp_path)
+    limits = xr.open_zarr(again.path, group="limits", consolidated=False).load()
+    plain = float(limits.exceedance_probability.values[0])
+    assert plain == pytest.approx(probability @ (values > middle))
+    assert abs(float(limits.pdem_exceedance.values[0]) - plain) < 1 / 6 + 1e-9
+    assert abs(float(rides.pdem_mean.values[0]) - probability @ values) < 0.1 * np.ptp(values)
+    print(f"N_MV of 6 points: {values.min():.4f}-{values.max():.4f}, GDEE mean {float(rides.pdem_mean.values[0]):.4f}")
