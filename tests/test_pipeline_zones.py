@@ -213,3 +213,31 @@ def test_a_monte_carlo_zone_takes_the_sample_statistics(small_study, tmp_path):
     assert zone["mean"].attrs["units"] == "m/s" and "exceedance_probability" not in zone
     # without a limit, W is |z|: its mean is the equal-weight mean of the points' maxima
     np.testing.assert_allclose(zone.maximum_mean.values, zone.passage_maximum.values.mean(axis=0))
+
+
+def test_the_envelope_of_a_moving_load_is_the_closed_form_at_every_pad(tmp_path):
+    """Independent check of the envelope along x: a constant load at half the critical speed over a
+    uniform Winkler-supported rail (no irregularity) deflects every pad of the zone by
+    P·λ/(2k)/sqrt(1 − α²) as it passes (Timoshenko; tests/test_core_moving_load.py)."""
+    ei, mass, modulus, spacing, load, alpha, ramp = 2.059e11 * 3.217e-5, 600.0, 5e6, 0.4, 70_000.0, 0.5, 60.0
+    v_cr = (4 * modulus * ei / mass**2) ** 0.25
+    data = {"name": "winkler", "analysis": "deterministic", "speed_kmh": alpha * v_cr * 3.6,
+            "train": {"moving_loads": [{"force": load, "ramp_length": ramp}]},
+            "irregularity": {"spectrum": "none"},
+            "track": {"sleeper_spacing": spacing, "rail_mass_per_length": mass, "pad_stiffness": modulus * spacing,
+                      "pad_damping": 0.0, "sleeper_mass": 1.0, "ballast_mass": 1.0, "ballast_stiffness": 1e12,
+                      "ballast_damping": 0.0, "subgrade_block": False, "subgrade_stiffness": 1e12,
+                      "subgrade_damping": 0.0, "ballast_shear": False, "zone_sections": 1, "section_length": 20.0,
+                      "start_before_zone": ramp + 10.0, "end_after_zone": 5.0},
+            "responses": ["displacement:rail.z@x=0..20"]}
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed", outcome.summary
+    zone = open_group(outcome.path, "zones/1")
+    lam = (modulus / (4 * ei)) ** 0.25
+    closed = load * lam / (2 * modulus) / np.sqrt(1 - alpha**2)
+    assert zone.sizes["position"] == 51 and zone.attrs["side"] == "both"
+    # the running maximum of |z| at each pad, and the smallest mean over the window (the deflection)
+    # (measured: within 5.5e-4 of the closed form, spread 1.0e-3 along the 51 pads)
+    np.testing.assert_allclose(zone.maximum_mean.values / closed, 1.0, atol=5e-3)
+    np.testing.assert_allclose(-zone.mean_min.values / closed, 1.0, atol=5e-3)
+    assert np.ptp(zone.maximum_mean.values) / closed < 5e-3        # uniform along x (translation invariance)
