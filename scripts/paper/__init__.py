@@ -1,0 +1,12 @@
+"""Reproduce Mao et al. (2021), Section 3, from stored studies: the code behind docs/paper-reproduction.md.
+
+Where each number comes from:
+
+- ``paper_values``: the paper's numbers (the only place they are written);
+- ``studies``: the bundled paper examples and the supplementary runs, opened from a store;
+- ``analyses``: every number of ours, computed from the stored arrays (no text, no figures);
+- ``verdicts``: ``Row``, one number of the paper beside ours, and the rule that says whether a
+  difference is explained;
+- ``figures``: the service's plots as files and the report's own figures;
+- ``markdown`` and the ``*_text`` modules: the sections' text; ``report``: assembles it all.
+"""
