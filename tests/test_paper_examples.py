@@ -8,7 +8,6 @@ random zone, a 0.2 ms step, fewer points, and a 2-car train for the studies of t
 from __future__ import annotations
 
 import copy
-import importlib
 import math
 import shutil
 from pathlib import Path
@@ -17,6 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from scripts.paper import analyses, report, studies
 from workers import runner
 from workers.examples import example_data, example_names, example_spec
 from workers.study_spec import validate_spec
@@ -31,11 +31,6 @@ REDUCED_TRACK = {"zone_sections": 2, "section_length": 10.0, "start_before_zone"
 #: within ~2-3 min of 2 idle cores) and the size the verification was first checked at (``slow``).
 SIZES = {"default": (16, 80), "slow": (32, 240)}
 REDUCED_POINTS, REDUCED_SAMPLES = SIZES["default"]
-
-
-def load_script():
-    """scripts/paper_reproduction.py as a module (the repository root is on sys.path)."""
-    return importlib.import_module("scripts.paper_reproduction")
 
 
 def reduced(name: str, size: str = "default") -> dict:
@@ -106,9 +101,8 @@ def test_the_gp_set_is_nested_so_smaller_studies_are_its_first_points():
 
 
 def test_the_supplementary_studies_validate():
-    script = load_script()
-    specs = script.supplementary_specs()
-    assert {f"paper-seed-{s}" for s in script.SPREAD_SEEDS} <= set(specs)
+    specs = studies.supplementary_specs()
+    assert {f"paper-seed-{s}" for s in studies.SPREAD_SEEDS} <= set(specs)
     track = validate_spec(specs["paper-alt-track-ks"])
     assert track.sensitivity_parameters().type_spec("k_s").range_min == 80e6       # Table 1 per rail seat
     assert validate_spec(specs["paper-alt-vehicle-case"]).train.car_list()[0].body_mass == 48000.0
@@ -140,7 +134,7 @@ def larger_verification(tmp_path_factory, dask_client):
 
 
 def _study(store_dir, ids, name):
-    return load_script().Study.open(store_dir, ids[name])
+    return studies.Study.open(store_dir, ids[name])
 
 
 def check_verification(store_dir, ids, n_points, n_samples):
@@ -162,8 +156,7 @@ def check_verification(store_dir, ids, n_points, n_samples):
         assert c["mean_standard_error"] < 0.01 and c["std_standard_error"] < 1.3 / math.sqrt(2 * n_samples), c
     # the report's PDEM at fewer points is the GDEE of the first n stored points: at n = all it is the stored one
     study = _study(store_dir, ids, "paper-verification")
-    script = load_script()
-    again = script.pdem_of_first_points(study, study.spec.responses[0], n_points)
+    again = analyses.pdem_of_first_points(study, study.spec.responses[0], n_points)
     stored = study.statistics("pdem", study.spec.responses[0])
     for name in ("mean", "std", "lower", "upper"):
         np.testing.assert_allclose(getattr(again, name), stored[name], rtol=0, atol=1e-12 * np.abs(stored["mean"]).max())
@@ -171,14 +164,14 @@ def check_verification(store_dir, ids, n_points, n_samples):
     # 4 of Monte Carlo's standard errors, and with itself on half the simulations far more closely
     window = study.spec.analysis_window()
     for requested in study.spec.responses:
-        exact = script.quadrature_reference(study, requested)
+        exact = analyses.quadrature_reference(study, requested)
         assert exact.n == n_points + n_samples
         mcs = SimpleNamespace(time=study.time("mcs"), **study.statistics("mcs", requested))
         inside = (exact.time >= window[0]) & (exact.time <= window[1])
         for name in ("mean", "std"):
             gap = np.abs(getattr(mcs, name) - getattr(exact, name))[inside].max()
             assert gap <= 4 * getattr(mcs, f"{name}_standard_error")[inside].max(), (requested, name)
-        halved = script._relative_max_deviation(script.quadrature_reference(study, requested, every=2), exact, window)
+        halved = analyses.relative_max_deviation(analyses.quadrature_reference(study, requested, every=2), exact, window)
         assert halved["mean_deviation"] < 1e-3 and halved["std_deviation"] < 0.02, (requested, halved)
 
 
@@ -235,8 +228,7 @@ def test_reduced_case_study_bounds_are_the_outermost_points(reduced_store):
 
 def test_the_report_is_generated_from_the_stored_studies(reduced_store, tmp_path):
     store_dir, ids = reduced_store
-    script = load_script()
-    out = script.build_report(store_dir, tmp_path / "report.md", tmp_path / "figures")
+    out = report.build_report(store_dir, tmp_path / "report.md", tmp_path / "figures")
     text = out.read_text(encoding="utf-8")
     for id_ in ids.values():
         assert id_ in text
@@ -267,7 +259,7 @@ def test_the_report_says_which_studies_are_incomplete(reduced_store, tmp_path):
     store.update_attrs(copied, status="running")
     status = zarr.open_array(str(copied / "mcs_points" / "status"), mode="r+")
     status[REDUCED_SAMPLES // 2:] = store.STATUS_PENDING
-    text = load_script().build_report(copy_dir, tmp_path / "report.md", tmp_path / "figures").read_text("utf-8")
+    text = report.build_report(copy_dir, tmp_path / "report.md", tmp_path / "figures").read_text("utf-8")
     assert "**Incomplete.**" in text and f"{REDUCED_SAMPLES // 2} of {REDUCED_SAMPLES} MCS samples" in text
     assert f"Monte Carlo with {REDUCED_SAMPLES // 2} samples" in text
     assert "not computed: `paper-case-study` not in the store" in text and "+48 %" in text and "6.99 mm" in text

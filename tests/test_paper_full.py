@@ -14,17 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scripts.paper import analyses, studies
 from workers import runner, store
 from workers.examples import example_spec
 from workers.study_spec import validate_spec
 
 pytestmark = pytest.mark.slow
-
-
-def load_script():
-    import importlib
-
-    return importlib.import_module("scripts.paper_reproduction")
 
 
 def _same_study(stored_spec: str, spec) -> bool:
@@ -99,9 +94,8 @@ def test_case_study_bounds_converge(tmp_path_factory):
     """Section 3.3: the 99.74 % bounds of the rail displacement and the car body at n = 400 and 800
     (nested GP sets) differ by less than a tenth of the interval's width, and the report is built."""
     store_dir, study_id = _study("paper-case-study", tmp_path_factory)
-    script = load_script()
-    study = script.Study.open(store_dir, study_id)
+    study = studies.Study.open(store_dir, study_id)
     kinds = ("displacement:rail.z", "displacement:car1.body.z")
-    case = script.case_figures(study, [script.find_response(study.spec.responses, k) for k in kinds])
+    case = analyses.case_figures(study, [analyses.find_response(study.spec.responses, k) for k in kinds])
     for requested, entry in case["responses"].items():
         assert entry["sizes"][800]["change_from_previous"] < 0.1, (requested, entry["sizes"][800])
