@@ -170,6 +170,16 @@ def relative_max_deviation(a: SimpleNamespace, b: SimpleNamespace, window: tuple
                                        / np.abs(getattr(b, name)[inside]).max()) for name in ("mean", "std")}
 
 
+def std_deviation_of_response(a: SimpleNamespace, b: SimpleNamespace, window: tuple[float, float]) -> float:
+    """max_W |std_a − std_b| / max_W |mean_b|: the std's deviation relative to the response, not to the std.
+
+    ``compare_pdem_mcs`` (and the report's tables) normalise the std's deviation by the largest std
+    over the window; a reader may also mean it relative to the size of the response itself.
+    """
+    inside = (b.time >= window[0]) & (b.time <= window[1])
+    return float(np.abs(a.std - b.std)[inside].max() / np.abs(b.mean[inside]).max())
+
+
 def verification_figures(study: Study) -> dict[str, Any]:
     """PDEM against MCS: the comparison at the design's n, the deviation over time, and PDEM at fewer points.
 
@@ -197,6 +207,7 @@ def verification_figures(study: Study) -> dict[str, Any]:
             entry["sizes"][n] = {"comparison": compare_pdem_mcs(pdem, mcs, window=window), "pdem": pdem}
         full = entry["sizes"][study.spec.design.n]
         entry["stored"], entry["pdem"] = full["comparison"], full["pdem"]
+        entry["std_of_response"] = std_deviation_of_response(full["pdem"], mcs, window)
         if study.complete:
             # the re-solved GDEE at full size must be the stored one (same function, same settings)
             stored = study.statistics("pdem", requested)["mean"]
@@ -469,3 +480,30 @@ def spectrum_near_peak(study: Study, requested: str, half_width: float = 0.2, sp
     frequency = np.fft.rfftfreq(segment.size, dt)
     return {"peak_frequency": float(frequency[np.argmax(energy[1:]) + 1]),
             "below": float(energy[frequency < split].sum() / energy.sum()), "split": split}
+
+
+def car_body_bounce(study: Study) -> dict[str, Any]:
+    """The car bodies' bounce on their suspensions (wheelsets held), per distinct car of the train.
+
+    For each car, the generalised eigenproblem K φ = ω² M φ of its body and bogies with the wheelsets
+    fixed (rigid, smooth track); the bounce is the mode with the largest share of its kinetic energy
+    in the body's vertical DOF. Returns ``frequencies`` (Hz, one per car), their ``range`` and the
+    ``wavelengths`` V/f (m) a car body follows at the run's speed (``speed``, m/s).
+    """
+    from scipy import linalg
+
+    vehicle = study.layout.model.vehicle
+    names = vehicle.dof_names
+    frequencies = []
+    for car in sorted({name.split(".")[0] for name in names if name.startswith("car")}):
+        free = [i for i, name in enumerate(names) if name.startswith(car + ".") and ".wheelset" not in name]
+        mass = vehicle.mass[np.ix_(free, free)]
+        stiffness = vehicle.stiffness[np.ix_(free, free)]
+        omega2, modes = linalg.eigh(stiffness, mass)
+        body = free.index(names.index(f"{car}.body.z"))
+        share = modes[body] ** 2 * mass[body, body] / np.einsum("ij,ij->j", modes, mass @ modes)
+        frequencies.append(math.sqrt(omega2[int(np.argmax(share))]) / (2 * math.pi))
+    speed = study.spec.speed
+    low, high = min(frequencies), max(frequencies)
+    return {"frequencies": frequencies, "range": (low, high), "speed": speed,
+            "wavelengths": (speed / high, speed / low)}

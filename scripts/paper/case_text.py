@@ -17,7 +17,14 @@ from scripts.paper.figures import (
     service_plot,
 )
 from scripts.paper.markdown import markdown_table, number_text, percent_text
-from scripts.paper.paper_values import PAPER_CASE, PAPER_KS_DELTA, paper_at_peak, paper_percentages
+from scripts.paper.paper_values import (
+    PAPER_CASE,
+    PAPER_DAMPING_DELTA_LIMIT,
+    PAPER_KS_DELTA,
+    PAPER_SPREAD,
+    paper_at_peak,
+    paper_percentages,
+)
 from scripts.paper.studies import ALTERNATIVE_POINTS, ALTERNATIVES, CASE_SIZES, Stores, Study
 from scripts.paper.verdicts import Row, relative_percent
 
@@ -161,7 +168,8 @@ def case_rows(case: dict, stores: Stores, context: dict | None = None) -> list[R
                                                                            ["spread"])
                     for key, alt in alternatives.items()} if all(sizes.values()) else {}
         row = Row("3.3", "spread of the car body displacement / spread of the rail displacement",
-                  0.73 / 0.72, ratio, "", readings=readings, key="spread-ratio")
+                  PAPER_SPREAD["displacement:car1.body.z"] / PAPER_SPREAD["displacement:rail.z"], ratio, "",
+                  readings=readings, key="spread-ratio")
         if row.verdict() != "within the reconstruction":
             row.explanation = (f"near 1 in both, the coupling the paper points out (the car body's interval is the "
                                f"track's deflection change carried up); ours is {ratio:.2f}"
@@ -282,7 +290,7 @@ def _explain_case(rows: list[Row], stores: Stores, context: dict) -> None:
                      f"{rail_up.ours / ks[0]:.2f} of our Δ (+{ks[0]:.1f} %)")
         items.append(text + ".")
     acc_mag = by_key.get("case-acceleration:car1.body.z-magnitude")
-    if acc_mag is not None and acc_mag.verdict() == "outside" and acc_mag.samples:
+    if acc_mag is not None and acc_mag.verdict() == "unexplained" and acc_mag.samples:
         high = max(acc_mag.samples.values())
         best = max(acc_mag.readings.items(), key=lambda kv: kv[1]) if acc_mag.readings else None
         items.append(
@@ -338,7 +346,8 @@ def seeds_section(stores: Stores, figures: Path, img, context: dict) -> list[str
         rows.append(["smooth track", *[number_text(v["reference"][r] * display_scale(r)[0], 4) for r in responses],
                      percent_text(ks[0], 1), percent_text(ks[1], 1), f"{cs[2]:.3g} %"])
     rows.append(["paper", *[number_text(abs(paper[r]) * display_scale(r)[0], 3) if r in paper else "–"
-                            for r in responses], "+48 %", "−12 %", "< 0.05 %"])
+                            for r in responses], percent_text(PAPER_KS_DELTA[1], 0), percent_text(PAPER_KS_DELTA[13], 0),
+                 f"< {PAPER_DAMPING_DELTA_LIMIT:g} %"])
     lines += markdown_table(["seed", *[f"max \\|{r.split(':')[1]}\\| {r.split(':')[0]} [{display_scale(r)[1]}]" for r in responses],
                      "Δ rail displ., k_s S1", "Δ rail displ., k_s S13", "max \\|Δ\\| rail displ., c_s"], rows)
     return lines
@@ -351,10 +360,12 @@ def alternatives_section(stores: Stores, context: dict) -> list[str]:
              "percentage). For the case study, ours is scaled by the relative change the reading makes at "
              f"{ALTERNATIVE_POINTS} points (shifted by it for a percentage). The column *irregularity sample* does "
              "the same over the other samples of §5 (the car body and rail peaks scale with the deterministic peak "
-             "at the means). Verdict: *within the reconstruction* when |paper − ours| is at most the largest change "
-             "under the readings; *within the sample spread* when it is at most the largest change under the "
-             "readings or the samples; *outside* otherwise; for a bound the paper gives (\"< 1 %\"), *meets it* or *exceeds "
-             "it*. Each *within the sample spread*, *outside* and *exceeds it* has an explanation.", ""]
+             "at the means). Verdict: *within the reconstruction* when one of the readings moves ours toward the "
+             "paper's number by at least the gap (it lies at or beyond the paper's value, seen from ours: a reading "
+             "as far away on the other side explains nothing); *within the sample spread* when one of the other "
+             "samples does; *unexplained* otherwise, whatever the prose beside it says; for a bound the paper gives "
+             "(\"< 1 %\"), *meets it* or *exceeds it*. Each *within the sample spread*, *unexplained* and *exceeds it* "
+             "has a note on what we measured.", ""]
     for key, (text, _) in ALTERNATIVES.items():
         studies = stores.alternatives[key]
         ran = [s.study_id for s in studies.values() if s is not None]

@@ -13,7 +13,7 @@ from scripts.paper.analyses import (
     track_bounce_mode,
 )
 from scripts.paper.figures import MM
-from scripts.paper.paper_values import PAPER_KS_DELTA
+from scripts.paper.paper_values import PAPER_CPC_RANK_RAIL_ACCELERATION, PAPER_DAMPING_DELTA_LIMIT, PAPER_KS_DELTA
 from scripts.paper.studies import Stores
 
 
@@ -35,7 +35,7 @@ def disagreements_section(stores: Stores, context: dict) -> list[str]:
         sm1, sm13 = smooth["delta"][r]["k_s"][:2]
         peak_smooth, peak = smooth["reference"][r] * MM, main["reference"][r] * MM
         items.append(
-            f"**Δ of k_s on the rail displacement (paper +48 % / −12 %; ours {ks1:+.1f} % / {ks13:+.1f} %).** On smooth "
+            f"**Δ of k_s on the rail displacement (paper {PAPER_KS_DELTA[1]:+.0f} % / {PAPER_KS_DELTA[13]:+.0f} %; ours {ks1:+.1f} % / {ks13:+.1f} %).** On smooth "
             f"track our model gives {sm1:+.1f} % / {sm13:+.1f} %: the quasi-static part, close to the paper and to the "
             "hand estimate of parameters.md §1.6 (+45 % / −14 % for the per-sleeper reading; our ballast shear "
             "springs, which spread the load to neighbouring blocks, make the soft end less soft). With the "
@@ -78,7 +78,7 @@ def disagreements_section(stores: Stores, context: dict) -> list[str]:
         cpc_smooth = rank(smooth, "acceleration:rail.z", "c_pc")
         cpc_main = rank(main, "acceleration:rail.z", "c_pc")
         items.append(
-            f"**c_s (paper: < 0.05 % on the rail displacement; ours {cs:.2f} %, {cs_smooth:.2f} % on smooth track), and "
+            f"**c_s (paper: < {PAPER_DAMPING_DELTA_LIMIT:g} % on the rail displacement; ours {cs:.2f} %, {cs_smooth:.2f} % on smooth track), and "
             "the ballast and subgrade accelerations.** Sleeper, ballast block and rail share "
             f"({mode['mass']:.0f} kg per sleeper) bounce on k_s at about {mode['frequency']:.0f} Hz "
             f"({low['frequency']:.0f} Hz at S1, {high['frequency']:.0f} Hz at S13), with a damping ratio of only "
@@ -104,7 +104,7 @@ def disagreements_section(stores: Stores, context: dict) -> list[str]:
             f"peak lies below {spectra['acceleration:rail.z']['split']:.0f} Hz: the passage of the deflection basin "
             "and the track bounce above, far below the rail-on-pad resonance that c_pc damps. c_pc ranks "
             f"{ordinal[cpc_main]} of 6 for the rail acceleration with the sample and {ordinal[cpc_smooth]} on smooth "
-            "track (the paper: fourth, after the three stiffnesses). The paper does not say what frequency content "
+            f"track (the paper: {ordinal[PAPER_CPC_RANK_RAIL_ACCELERATION]}, after the three stiffnesses). The paper does not say what frequency content "
             "its rail acceleration has.")
     for text in context.get("case_items", []):
         items.append(text)

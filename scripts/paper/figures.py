@@ -59,9 +59,11 @@ def figure_irregularity(sample: dict, folder: Path) -> str:
     left.grid(alpha=0.3)
     wavelength = 2 * math.pi / sample["wavenumber"]
     right.loglog(wavelength, sample["power"] * MM ** 2, ".", ms=2)
-    right.axvspan(78, 157, color="C1", alpha=0.2, label="78–157 m")
+    long_wavelengths = sorted(2 * math.pi / k for k in sample["long_band"])
+    band = f"{long_wavelengths[0]:.0f}–{long_wavelengths[1]:.0f} m"
+    right.axvspan(*long_wavelengths, color="C1", alpha=0.2, label=band)
     right.set(xlabel="wavelength [m]", ylabel="variance per harmonic [mm²]",
-              title=f"{100 * sample['long_fraction_sample']:.0f} % of the sample's variance in 78–157 m")
+              title=f"{100 * sample['long_fraction_sample']:.0f} % of the sample's variance in {band}")
     right.legend(fontsize=8)
     right.grid(alpha=0.3, which="both")
     return _save(fig, folder, "fig08-irregularity.png")

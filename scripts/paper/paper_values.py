@@ -16,10 +16,20 @@ PAPER_CASE = {
 PAPER_KS_DELTA = {1: 48.0, 13: -12.0}
 
 
-PAPER_DAMPING_DELTA_LIMIT = 0.05        # percent, c_b and c_s on the rail displacement
-
-
-PAPER_DEVIATION_LIMIT = 0.01            # PDEM against MCS, fraction
+#: Largest |Δ| of the peak rail displacement the paper finds for c_b and c_s (Section 3.2), percent.
+PAPER_DAMPING_DELTA_LIMIT = 0.05
+#: PDEM against MCS (Section 3.1): the largest deviation of the mean and of the std the paper reports, fraction.
+PAPER_DEVIATION_LIMIT = 0.01
+#: Points of the paper's PDEM verification (Section 3.1).
+PAPER_VERIFICATION_POINTS = 400
+#: Spread (upper − lower bound) at the peak, m: car body and rail displacement (Figs. 13–14), whose ratio
+#: the paper points out.
+PAPER_SPREAD = {"displacement:car1.body.z": 7.35e-3 - 6.62e-3, "displacement:rail.z": 2.01e-3 - 1.29e-3}
+#: The rank the paper gives c_pc among the six factors for the rail acceleration (Section 3.2).
+PAPER_CPC_RANK_RAIL_ACCELERATION = 4
+#: The paper's model (Section 2): its kind, DOFs per car, contact and integrator.
+PAPER_MODEL = {"model": "3d", "dof_per_car": 38, "contact": "Hertz normal and Kalker linear creep contact",
+               "integrator": "Newmark-β"}
 
 
 def paper_at_peak(kind: str) -> dict[str, float]:

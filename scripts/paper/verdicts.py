@@ -18,7 +18,8 @@ class Row:
 
     ``readings``: our number under each alternative reading of the missing tables; ``samples``: our
     number over other irregularity samples of the same spectrum (the paper's sample is unknown too).
-    Their largest distance from ours is the uncertainty the verdict compares the difference with.
+    The verdict counts a reading or a sample as explaining the difference only if it moves ours
+    toward the paper's by at least the gap (``moves_to_paper``).
     """
 
     section: str
@@ -53,16 +54,24 @@ class Row:
         d = self._distance(self.samples)
         return None if d is None or not self.ours else 100 * d / abs(self.ours)
 
+    def moves_to_paper(self, values: dict[str, float]) -> bool:
+        """Whether one of the values moves ours *toward* the paper's by at least the gap.
+
+        A reading (or a sample) explains a difference only if it lies at or beyond the paper's
+        number as seen from ours: one as far away but on the other side explains nothing.
+        """
+        gap = self.paper - self.ours
+        return any(np.isfinite(v) and (v - self.ours) * gap >= gap * gap for v in values.values())
+
     def verdict(self) -> str:
+        """'within the reconstruction', 'within the sample spread', 'unexplained' (or, for a bound the
+        paper gives, 'meets it' / 'exceeds it'; '–' when there is nothing to weigh the difference with)."""
         if self.limit:
             return "meets it" if abs(self.ours) < abs(self.paper) else "exceeds it"
         if self.relative is None or not (self.readings or self.samples):
             return "–"
-        gap = abs(self.paper - self.ours)
-        reading = self._distance(self.readings)
-        if reading is not None and gap <= reading:
+        if self.moves_to_paper(self.readings):
             return "within the reconstruction"
-        either = self._distance({**self.readings, **self.samples})
-        if self.samples and gap <= either:
+        if self.samples and self.moves_to_paper(self.samples):
             return "within the sample spread"
-        return "outside"
+        return "unexplained"

@@ -10,6 +10,7 @@ import numpy as np
 from scripts.paper.analyses import points_needed
 from scripts.paper.figures import display_label, figure_deviation, figure_pdem_mcs, service_plot
 from scripts.paper.markdown import markdown_table, percent_text
+from scripts.paper.paper_values import PAPER_DEVIATION_LIMIT, PAPER_VERIFICATION_POINTS
 from scripts.paper.studies import Study
 from scripts.paper.verdicts import Row
 
@@ -26,7 +27,7 @@ def verification_section(study: Study, ver: dict, figures: Path, img) -> list[st
     first = next(iter(ver["responses"].values()))
     exact = first["exact"]
     lines = ["## 2. PDEM against Monte Carlo (Section 3.1, Fig. 9)", "", *partial,
-             f"1 motor + 1 trailer car at {study.spec.speed_kmh:g} km/h, k_pc ~ N(79, 8.5) MN/m for the whole "
+             f"{train_text(study)} at {study.spec.speed_kmh:g} km/h, {random_input_text(study)} for the whole "
              f"zone; PDEM with the {n_design}-point {study.spec.design.method.upper()} set (equal probabilities) "
              f"against Monte Carlo with {n_mcs} samples of the same input. Deviations are the largest over the zone "
              f"passage ({t0:.3f}–{t1:.3f} s) of |PDEM − MCS|, as a percentage of the largest |MCS value| in it (the "
@@ -114,7 +115,53 @@ def verification_section(study: Study, ver: dict, figures: Path, img) -> list[st
               f"1/√(2(n − 1)) = {se:.2f} % of it (normal samples), so against Monte Carlo a PDEM–MCS difference of "
               f"the std below about {2 * se:.1f} % (2 standard errors) cannot be told from Monte Carlo's own noise; "
               "the exact reference has no such floor.", ""]
+    lines += std_basis_paragraph(ver, n_design)
     return lines
+
+
+def std_basis_paragraph(ver: dict, n_design: int) -> list[str]:
+    """The std's deviation relative to the std and relative to the response, and which the paper's
+    "< 1 %" most likely meant (decided from the numbers, not assumed)."""
+    limit = 100 * PAPER_DEVIATION_LIMIT
+    of_std = {r: 100 * e["stored"]["std_deviation"] for r, e in ver["responses"].items()}
+    of_response = {r: 100 * e["std_of_response"] for r, e in ver["responses"].items()}
+    design = 100 * ver["design_std_error"][n_design]
+    text = ("**Relative to what.** The tables give the std's PDEM−MCS deviation relative to the largest std over the "
+            "zone passage: " + ", ".join(f"{of_std[r]:.2f} % (`{r}`)" for r in of_std) + "; relative to the largest "
+            "|mean| (the size of the response) the same deviations are "
+            + ", ".join(f"{of_response[r]:.3f} % (`{r}`)" for r in of_response) + ". ")
+    own_design_fails = abs(design) >= limit
+    if own_design_fails and all(v < limit for v in of_response.values()):
+        text += (f"The {n_design}-point design alone puts the std {percent_text(design, 2)} off, so relative to the std "
+                 f"a deviation below {limit:g} % is out of this design's reach, while relative to the response it holds "
+                 "with room to spare: the paper's \"< 1 %\" most likely meant the deviation relative to the response.")
+    elif all(v < limit for v in of_std.values()):
+        text += f"Both are below {limit:g} %: the numbers do not tell which basis the paper's \"< 1 %\" used."
+    else:
+        text += ("The numbers do not tell which basis the paper's \"< 1 %\" used; relative to the std ours exceeds "
+                 "it.")
+    return [text, ""]
+
+
+def train_text(study: Study) -> str:
+    """'1 motor + 1 trailer car' / '8 cars (4 motor, 4 trailer)' from a study's train."""
+    presets = [car.preset for car in study.spec.train.car_list()]
+    motors, trailers = presets.count("crh3-motor"), presets.count("crh3-trailer")
+    if motors == trailers == 1 and len(presets) == 2:
+        return "1 motor + 1 trailer car"
+    return f"{len(presets)} cars ({motors} motor, {trailers} trailer)"
+
+
+def random_input_text(study: Study) -> str:
+    """'k_pc ~ N(79, 8.5) MN/m' for each random type of a study (the stored spec's values)."""
+    rp = study.spec.random_parameters
+    parts = []
+    for name in rp.random:
+        ts = rp.type_spec(name)
+        unit, scale = ("MN/m", 1e-6) if name.startswith("k_") else ("kN·s/m", 1e-3)
+        marginal = {"normal": "N", "lognormal": "LN", "uniform": "U"}.get(ts.distribution, ts.distribution)
+        parts.append(f"{name} ~ {marginal}(μ = {ts.mean * scale:.3g}, σ = {ts.std * scale:.3g}) {unit}")
+    return ", ".join(parts)
 
 
 def verification_rows(ver: dict) -> list[Row]:
@@ -130,28 +177,34 @@ def verification_rows(ver: dict) -> list[Row]:
             deviation, se = 100 * c[f"{name}_deviation"], 100 * c[f"{name}_standard_error"]
             to_exact = 100 * exact[f"{name}_deviation"]
             explanation = ""
-            if deviation >= 1.0 or to_exact >= 1.0:
+            if deviation >= 100 * PAPER_DEVIATION_LIMIT or to_exact >= 100 * PAPER_DEVIATION_LIMIT:
                 explanation = (f"against MCS {'within' if deviation <= 2 * se else 'beyond'} 2 standard errors "
                                f"({2 * se:.2f} %); against the exact reference {to_exact:.2f} %"
                                + (f", the {largest}-point design's own std error ({percent_text(100 * design_error[largest], 2)}"
                                   " for z, §2)" if name == "std" else "")
                                + f"; Monte Carlo itself is {100 * entry['mcs_against_exact'][f'{name}_deviation']:.2f} % "
                                "from the exact reference")
-            rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 1.0, deviation, "%",
+            rows.append(Row("3.1", f"PDEM−MCS max deviation, {name} of the {what}", 100 * PAPER_DEVIATION_LIMIT,
+                            deviation, "%",
                             note=f"MCS: {n_mcs} samples" + (" (run incomplete)" if ver["partial"] else "")
                             + f", s.e. {se:.2f} %; PDEM − exact: {to_exact:.3f} %", limit=True,
                             key=f"deviation-{name}", explanation=explanation))
+        of_response = 100 * entry["std_of_response"]
+        rows.append(Row("3.1", f"PDEM−MCS max deviation, std of the {what}, relative to the response (max \\|mean\\|)",
+                        100 * PAPER_DEVIATION_LIMIT, of_response, "%", limit=True, key="deviation-std-of-response",
+                        note="the same deviation as the row above, divided by the largest \\|mean\\| over the zone "
+                        "passage instead of the largest std"))
         needed = points_needed(entry["sizes"], against="against_exact")
         from_n = next((n for n in sorted(design_error) if all(abs(design_error[m]) < 0.01 for m in design_error
                                                             if m >= n)), None)
         estimated = needed is None and from_n is not None
-        rows.append(Row("3.1", f"PDEM points for < 1 % on mean and std ({what})", 400,
+        rows.append(Row("3.1", f"PDEM points for < 1 % on mean and std ({what})", PAPER_VERIFICATION_POINTS,
                         float(needed or from_n or np.nan), "points",
                         note="against the exact reference; n tried: " + ", ".join(str(n) for n in sorted(entry["sizes"]))
                         + (f"; none of them, so ours is the design's estimate: its std of z is within 1 % from n = "
                            f"{from_n} (not simulated)" if estimated else
                            f"; the design's std of z is within 1 % from n = {from_n}" if from_n else ""),
-                        explanation="The paper used 400 points and does not say how many were needed"
+                        explanation=f"The paper used {PAPER_VERIFICATION_POINTS} points and does not say how many were needed"
                         + ("" if needed else f"; at n = {largest} the std is {100 * exact['std_deviation']:.2f} % off, "
                            f"the point set's own error ({percent_text(100 * design_error[largest], 2)}), so about "
                            f"{from_n or 'more'} equal-weight points are needed (§2)") + ".", key="points"))
