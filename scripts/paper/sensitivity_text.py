@@ -62,6 +62,9 @@ def sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
     alternatives = {key: three_levels(s["ks"]) for key, s in stores.alternatives.items() if s["ks"] is not None}
     samples = {seed: three_levels(s) for seed, s in stores.seeds.items()}
     smooth = three_levels(stores.smooth) if stores.smooth is not None else None
+    smooth_readings = {key: three_levels(s["smooth"]) for key, s in stores.alternatives.items()
+                       if s.get("smooth") is not None}
+    ks_values = sens["values"][sens["factors"].index("k_s")]
     rows = []
     for level, paper in PAPER_KS_DELTA.items():
         which = 0 if level == 1 else 1
@@ -69,8 +72,12 @@ def sensitivity_rows(sens: dict, stores: Stores) -> list[Row]:
         alt = {k: v["delta"][rail]["k_s"][which] for k, v in alternatives.items()}
         seeds = {f"seed {k}": v["delta"][rail]["k_s"][which] for k, v in samples.items()}
         note = f"smooth track {smooth['delta'][rail]['k_s'][which]:+.1f} %" if smooth is not None else ""
-        row = Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({'40' if level == 1 else '133'} "
-                  "MN/m)", paper, ours, "%", readings=alt, samples=seeds, note=note, key=f"ks-S{level}")
+        if smooth_readings:
+            note += (" (under the readings: " + ", ".join(f"{k}: {v['delta'][rail]['k_s'][which]:+.1f} %"
+                                                          for k, v in smooth_readings.items()) + ")")
+        k_s = float(ks_values[0 if level == 1 else -1])
+        row = Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({k_s * 1e-6:.0f} MN/m)", paper, ours,
+                  "%", readings=alt, samples=seeds, note=note, key=f"ks-S{level}")
         if row.verdict() != "within the reconstruction" and seeds:
             low, high = min(seeds.values()), max(seeds.values())
             inside = low <= paper <= high

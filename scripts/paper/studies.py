@@ -77,9 +77,17 @@ def _alternative_vehicle(data: dict) -> dict:
     return data
 
 
+def _without_ballast_shear(data: dict) -> dict:
+    """The ballast shear springs k_w, c_w between neighbouring blocks off (their value is no table's)."""
+    data.setdefault("track", {})["ballast_shear"] = False
+    return data
+
+
 ALTERNATIVES = {
     "track": ("k_b, c_b, k_s, c_s per rail seat instead of per sleeper (parameters.md §1.6)", _alternative_track),
     "vehicle": ("the ICE-type vehicle set of parameters.md §2.2 instead of §2.5", _alternative_vehicle),
+    "shear": ("without the ballast shear springs k_w, c_w between neighbouring blocks (their value is not from a "
+              "table: parameters.md §1.7)", _without_ballast_shear),
 }
 
 
@@ -91,7 +99,7 @@ def supplementary_specs() -> dict[str, dict]:
     - ``paper-smooth``: the six factors at S1, S7, S13 without irregularity (the quasi-static part);
     - ``paper-alt-KEY-case`` / ``paper-alt-KEY-ks``: the case study with its first
       ``ALTERNATIVE_POINTS`` GP points, and k_s, c_s at S1, S7, S13, under an alternative reading
-      of the missing tables (``ALTERNATIVES``).
+      of the missing tables (``ALTERNATIVES``); ``paper-alt-KEY-smooth``: k_s, c_s under it on smooth track.
     """
     case = example_data(EXAMPLES["case"])
     sensitivity = example_data(EXAMPLES["sensitivity"])
@@ -117,6 +125,10 @@ def supplementary_specs() -> dict[str, dict]:
         data["design"] = {**data["design"], "n": ALTERNATIVE_POINTS}
         specs[data["name"]] = data
         three_levels(change(copy.deepcopy(sensitivity)), f"paper-alt-{key}-ks", f"k_s and c_s at S1, S7, S13, {text}",
+                     ["k_s", "c_s"])
+        smooth = change(copy.deepcopy(sensitivity))
+        smooth["irregularity"] = {"spectrum": "none"}
+        three_levels(smooth, f"paper-alt-{key}-smooth", f"k_s and c_s at S1, S7, S13 on smooth track, {text}",
                      ["k_s", "c_s"])
     return {name: validate_spec(data).model_dump(mode="json") for name, data in specs.items()}
 
@@ -267,7 +279,7 @@ class Stores:
             return None if study_id is None else Study.open(store_dir, study_id)
 
         seeds = {seed: s for seed in SPREAD_SEEDS if (s := opened(f"paper-seed-{seed}")) is not None}
-        alternatives = {key: {"case": opened(f"paper-alt-{key}-case"), "ks": opened(f"paper-alt-{key}-ks")}
+        alternatives = {key: {kind: opened(f"paper-alt-{key}-{kind}") for kind in ("case", "ks", "smooth")}
                         for key in ALTERNATIVES}
         main = {role: opened(name) for role, name in EXAMPLES.items()}
         unfinished = {role: s for role, name in EXAMPLES.items()
