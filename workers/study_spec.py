@@ -342,6 +342,11 @@ class StudySpec(_ByModel):
         "requested ('acceleration:car1.body.z': 2.5, |a| by default), a per-wheel variable alone covering every "
         "response of it ('derailment_coefficient': 0.8, 'unloading_ratio': 0.6; upwards), or a ride index "
         "('sperling:car1.body.z': 2.5). A value or {value, side}.")
+    sweep: dict[Annotated[str, Field(max_length=200)],
+                Annotated[list[float], Field(min_length=1, max_length=100)]] | None = Field(
+        None, description="One numeric scalar field of the simulation spec and its values ({speed_kmh: [200, 250, "
+        "300]}, {'track.pad_stiffness': [6e7, 8e7]}; units as the field's): the study runs once per value, each "
+        "value a child study in the study's folder (docs/pipeline.md §14, sweeps).")
     points_per_task: int = Field(
         1, ge=1, le=1000, description="Points simulated by one task (and chunk length along point in the store).")
     max_failed_points: int = Field(
@@ -455,6 +460,63 @@ class StudySpec(_ByModel):
         if problems:
             raise _CrossFieldProblems(problems)
         return self
+
+    @model_validator(mode="after")
+    def _sweep_values(self, info: ValidationInfo) -> StudySpec:
+        if self.sweep is None:
+            return self
+        problems = [Problem(where, message) for where, message in self._sweep_problems(info.context)]
+        if problems:
+            raise _CrossFieldProblems(problems)
+        return self
+
+    def _sweep_problems(self, context: dict | None) -> list[tuple[str, str]]:
+        if len(self.sweep) != 1:
+            return [("sweep", f"sweeps one field, not {len(self.sweep)}: give one field path and its values")]
+        (field, values), = self.sweep.items()
+        where = f"sweep.{field}"
+        try:
+            parts = sweep_field_parts(field)
+        except ValueError as error:
+            return [(where, str(error))]
+        current = json.loads(self.canonical_json())
+        for part in parts:
+            try:
+                current = current[part]
+            except (KeyError, IndexError, TypeError):
+                current = None
+                break
+        if not _is_number(current):
+            return [(where, f"{field!r} is not a numeric scalar of this study's simulation spec (e.g. 'speed_kmh', "
+                            "'track.pad_stiffness', 'train.cars[0].body_mass' with the train given by its cars)")]
+        if len(set(values)) != len(values):
+            return [(where, "the values must be distinct")]
+        problems = []
+        for i, child in enumerate(self.sweep_children()):
+            try:
+                StudySpec.model_validate(child, context=context)
+            except ValidationError as error:
+                problems += [(f"{where}[{i}]", f"{values[i]:g} gives {p}") for p in problems_of(error)]
+        return problems
+
+    def sweep_children(self) -> list[dict[str, Any]]:
+        """The spec (as a dict) of each value of the sweep: this spec without ``sweep``, the field set."""
+        if not self.sweep:
+            return []
+        (field, values), = self.sweep.items()
+        parts = sweep_field_parts(field)
+        base = json.loads(self.canonical_json())
+        base.pop("sweep", None)
+        children = []
+        for value in values:
+            child = json.loads(json.dumps(base))
+            target = child
+            for part in parts[:-1]:
+                target = target[part]
+            target[parts[-1]] = int(value) if isinstance(target[parts[-1]], int) and float(value).is_integer() \
+                else float(value)
+            children.append(child)
+        return children
 
     def _variant_of_simulation(self) -> type[SimulationSpec]:
         return Simulation3DSpec if self.model == "3d" else VerticalSimulationSpec
@@ -940,6 +1002,39 @@ class Study3DSpec(StudySpec):
 
 
 StudySpec._variants = {"vertical": VerticalStudySpec, "3d": Study3DSpec}
+
+
+#: The sections of a study spec that are the simulation's (a sweep's field is in one of them).
+SIMULATION_SECTIONS = ("speed_kmh", "train", "track", "irregularity", "contact", "solver")
+
+
+def sweep_field_parts(field: str) -> list[str | int]:
+    """The parts of a sweep's field path (``track.pad_stiffness`` → ``['track', 'pad_stiffness']``).
+
+    Raises
+    ------
+    ValueError
+        If the path is malformed or not in a section of the simulation spec.
+    """
+    from tbtss_core.probability.spec_inputs import parse_path
+
+    parts = parse_path(field)
+    if "*" in parts:
+        raise ValueError(f"{field!r}: a sweep sets one field, not [*]")
+    if parts[0] not in SIMULATION_SECTIONS:
+        raise ValueError(f"{field!r} is not a field of the simulation spec (it starts with one of "
+                         f"{', '.join(SIMULATION_SECTIONS)})")
+    return parts
+
+
+def sweep_field_units(field: str) -> str:
+    """Unit of a swept field: as the field's name or documentation says (``speed_kmh``: km/h; SI otherwise)."""
+    from tbtss_core.probability.spec_inputs import input_units
+
+    try:
+        return input_units(field)
+    except ValueError:
+        return "1" if field.split(".")[-1] in ("zone_sections", "n_components", "seed") else "SI"
 
 
 def _is_number(value: Any) -> bool:
