@@ -630,6 +630,12 @@ def resume(study_id: str, store_dir: str | Path = DEFAULT_STORE, *, scheduler: s
         if on_start is not None:
             on_start(study_id, path, client)
         workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        from workers import sweep
+
+        if sweep.is_sweep(store_dir, study_id):      # each value a child study, run here one after another
+            summary = sweep.run(store_dir, study_id, client=client, on_persist=on_persist)
+            return StudyOutcome(study_id, path, summary["status"], summary, time.perf_counter() - started,
+                                client.dashboard_link, workers)
         driver = Driver(store_dir, study_id, on_persist)
         driver.begin(stage="design", message="submitted: building the point set and the store's templates")
         summary = wait(submit(client, store_dir, study_id), progress, store_dir, on_persist=on_persist)
@@ -642,6 +648,11 @@ def run_in_process(spec: StudySpec | dict, store_dir: str | Path = DEFAULT_STORE
     study_id = create_study(spec, store_dir)
     path = store.study_path(store_dir, study_id)
     started = time.perf_counter()
+    if validate_spec(spec).sweep:
+        from workers import sweep
+
+        summary = sweep.run(store_dir, study_id)
+        return StudyOutcome(study_id, path, summary["status"], summary, time.perf_counter() - started)
     driver = Driver(store_dir, study_id)
     driver.apply(lifecycle.Submitted())
     summary = driver.finish(graph.run_locally(path))

@@ -1,0 +1,75 @@
+"""Sweeps: one study per value of a scalar field, child studies in the parent's folder, the ``sweep`` group."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from workers import runner, store, sweep
+from workers.study_spec import SpecError, validate_spec
+
+LIMITS = {"acceleration:car1.body.z": 0.1405}
+
+
+def test_sweep_fields_are_validated_with_their_paths(small_study):
+    cases = {
+        "sweep.speed_kmh[1]": ({"speed_kmh": [200.0, 3000.0]}, "outside the physical range"),
+        "sweep.analysis": ({"analysis": [1.0]}, "not a field of the simulation spec"),
+        "sweep.track.no_such_field": ({"track.no_such_field": [1.0]}, "not a numeric scalar"),
+        "sweep.track.pad_stiffness[0]": ({"track.pad_stiffness": [-1.0, 6e7]}, "outside the physical range"),
+    }
+    for where, (value, reason) in cases.items():
+        with pytest.raises(SpecError) as info:
+            validate_spec(small_study(sweep=value))
+        found = {p.path: p.message for p in info.value.problems}
+        assert reason in found[where], found
+    with pytest.raises(SpecError) as info:
+        validate_spec(small_study(sweep={"speed_kmh": [200.0, 200.0]}))
+    assert "distinct" in str(info.value)
+    children = validate_spec(small_study(sweep={"speed_kmh": [200.0, 300.0]})).sweep_children()
+    assert [c["speed_kmh"] for c in children] == [200.0, 300.0] and all("sweep" not in c for c in children)
+
+
+def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path):
+    data = small_study(sweep={"speed_kmh": [200.0, 300.0]}, limits=LIMITS)
+    study_id = runner.create_study(data, tmp_path)
+    path = store.study_path(tmp_path, study_id)
+
+    # cancel once the first value has ended: the second never starts, the sweep is cancelled
+    summary = sweep.run(tmp_path, study_id, progress=lambda entry: sweep.request_cancel(tmp_path, study_id))
+    assert summary["status"] == "cancelled"
+    entries = sweep.children(tmp_path, study_id)
+    assert [e["status"] for e in entries] == ["completed", "queued"]
+    assert runner.study_status(tmp_path, study_id).status == "cancelled"
+    first_finished = runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at
+
+    # resume: the completed value is skipped (its finish time unchanged), the other runs
+    summary = sweep.run(tmp_path, study_id)
+    assert summary["status"] == "completed", summary
+    assert [e["status"] for e in sweep.children(tmp_path, study_id)] == ["completed", "completed"]
+    assert runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at == first_finished
+
+    # the sweep group: each value's figures recomputed from that child's own stored history
+    group = xr.open_zarr(path, group="sweep", consolidated=False).load()
+    assert list(group.sweep.values) == [200.0, 300.0] and group.sweep.attrs["units"] == "km/h"
+    for k, speed in enumerate((200.0, 300.0)):
+        child_dir, child = sweep.child_store(tmp_path, study_id, k)
+        child_path = store.existing_study_path(child_dir, child)
+        assert validate_spec(json.loads(store.read_attrs(child_path)["spec"]), stored=True).speed_kmh == speed
+        points = xr.open_zarr(child_path, group="points", consolidated=False).load()
+        for response in data["responses"]:
+            history = store.response_history(points, runner.response_names(child_dir, child)[response])
+            values = history.values.reshape(-1)
+            i = int(np.argmax(np.abs(values)))
+            got = group.sel(sweep=speed, response=response)
+            assert float(got.peak_mean) == pytest.approx(values[i], rel=1e-12)
+            assert float(got.std_at_peak) == 0.0          # deterministic: one history
+        limits = xr.open_zarr(child_path, group="limits", consolidated=False).load()
+        expected = float(limits.exceedance_probability.sel(limit="acceleration:car1.body.z"))
+        assert float(group.exceedance_probability.sel(sweep=speed, limit="acceleration:car1.body.z")) == expected
+    # the body's acceleration grows with the speed over the same irregularity
+    peaks = np.abs(group.peak_mean.sel(response="acceleration:car1.body.z").values)
+    assert peaks[1] > peaks[0], peaks
+    assert summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"] == \
+        pytest.approx(float(group.peak_mean.sel(sweep=300.0, response="acceleration:car1.body.z")))
