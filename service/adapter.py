@@ -610,6 +610,10 @@ class StudyService:
         except Exception as error:  # noqa: BLE001 - a validator that crashes still means a spec we cannot take
             log.exception("spec validation crashed")
             raise SpecRejected([Problem("", f"the spec could not be checked: {_describe(error)}")]) from None
+        if spec.sweep:      # the sweep runner is blocking (workers/sweep.py): not yet one of this service's graphs
+            raise SpecRejected([Problem("sweep", "a sweep runs from the CLI (tbtss run) or the notebook API "
+                                                 "(tbtss.run); this service serves its results but does not "
+                                                 "submit it yet")])
         try:
             over = check_limits(spec, self.settings)
         except (ArithmeticError, ValueError) as error:   # sizes no limit can state (never a 500)
@@ -759,6 +763,11 @@ class StudyService:
             raise ServiceUnavailable(f"{problem}; the study cannot be resumed until it is fixed")
         try:
             await asyncio.to_thread(store.existing_study_path, self.store_dir, study_id)
+            from workers import sweep
+
+            if await asyncio.to_thread(sweep.is_sweep, self.store_dir, study_id):
+                raise lifecycle.InvalidTransition(record.state(), lifecycle.Event(),
+                                                  f"study {study_id} is a sweep: resume it with tbtss resume")
         except store.StudyNotFound:
             raise lifecycle.InvalidTransition(record.state(), lifecycle.Event(),
                                               f"study {study_id} has no data in the store: it cannot be resumed") \

@@ -32,7 +32,7 @@ from service.body import UnsupportedMediaType
 from service.lifecycle import InvalidTransition
 from service.registry import Registry, StoreUnavailable
 from service.results import NotAvailable
-from service.routes import examples, health, pages, studies
+from service.routes import examples, health, pages, studies, sweeps
 from service.routes.deps import ERRORS, errors, require_token
 from service.schemas import ProblemReport
 from service.settings import Settings
@@ -215,6 +215,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(health.cluster_router, **protected)
     app.include_router(studies.router, **protected)
+    app.include_router(sweeps.router, **protected)
     app.include_router(examples.router, **protected)
     app.include_router(pages.router)
     pages.mount_static(app)

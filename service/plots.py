@@ -22,7 +22,12 @@ name                    what                                                    
                         window, the running maximum's mean and bounds, and with a   (all but
                         limit its exceedance probability at each position           sensitivity)
                         (N: the zone's index among the zones, group zones/<N + 1>)
+``sweep-K``             a sweep: the peak mean, the std and the bounds there, and   sweeps
+                        each limit's exceedance probability (± its error) against
+                        the swept value (group ``sweep``)
 ======================  ==========================================================  ==================
+
+A sweep's own study offers only the ``sweep-K`` plots; each value's child study offers its own.
 
 Displayed units: displacements in mm and forces in kN (axis labels say so); everything else SI.
 """
@@ -68,6 +73,12 @@ def _scale(units: str) -> tuple[float, str]:
 def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
     """The plots the study's store can draw now, by name."""
     plots: dict[str, PlotInfo] = {}
+    if study.spec.sweep:
+        if store.has_group(study.path, "sweep"):
+            for k, requested in enumerate(study.requested):
+                plots[f"sweep-{k}"] = PlotInfo(f"sweep-{k}", f"Against {next(iter(study.spec.sweep))}: {requested}",
+                                               requested, "")
+        return plots
     analysis = study.analysis
     completed = study.completed_points().size
 
@@ -495,6 +506,40 @@ def _envelope(study: StoredStudy, n: int, info: PlotInfo) -> Figure:
     return fig
 
 
+def _sweep(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
+    group = store.open_group(study.path, "sweep").load()
+    response = study.requested[k]
+    figures = group.sel(response=response)
+    factor, unit = _scale(str(figures.response_units.values))
+    x = group.sweep.values
+    limited = "exceedance_probability" in group
+    fig = _figure(9, 8.0 if limited else 5.0)
+    axes = np.atleast_1d(fig.subplots(2 if limited else 1, 1, sharex=True))
+    top = axes[0]
+    mean = figures.peak_mean.values * factor
+    top.fill_between(x, figures.lower_at_peak.values * factor, figures.upper_at_peak.values * factor, color="C0",
+                     alpha=0.2, label="bounds at the peak")
+    top.errorbar(x, mean, yerr=figures.std_at_peak.values * factor, fmt="o-", color="C0", capsize=3,
+                 label="peak mean ± std")
+    top.set(ylabel=f"{response} [{unit}]", title="largest |mean| of each value")
+    if limited:
+        bottom = axes[1]
+        floor = 1e-4
+        for j, name in enumerate(group.limit.values):
+            p = group.exceedance_probability.values[:, j]
+            bottom.errorbar(x, np.maximum(p, floor), yerr=group.standard_error.values[:, j], fmt="o-", ms=4,
+                            capsize=3, color=f"C{j + 1}", label=f"P({name} exceeded) ± error")
+        bottom.set_yscale("log")
+        bottom.set_ylim(floor * 0.5, 2.0)
+        bottom.set(ylabel="exceedance probability", title="limits over the passage")
+    axes[-1].set_xlabel(f"{group.sweep.attrs['long_name']} [{group.sweep.attrs['units']}]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(info.title)
+    return fig
+
+
 _DRAW: dict[str, Callable[[StoredStudy, int, PlotInfo], Figure]] = {
     "histories": _histories,
     "statistics": _statistics,
@@ -504,4 +549,5 @@ _DRAW: dict[str, Callable[[StoredStudy, int, PlotInfo], Figure]] = {
     "extreme": _extreme,
     "sensitivity": _sensitivity,
     "envelope": _envelope,
+    "sweep": _sweep,
 }

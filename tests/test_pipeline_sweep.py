@@ -73,3 +73,48 @@ def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path):
     assert peaks[1] > peaks[0], peaks
     assert summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"] == \
         pytest.approx(float(group.peak_mean.sel(sweep=300.0, response="acceleration:car1.body.z")))
+    _check_service_views(tmp_path, study_id, data)
+
+
+class _Service:
+    """What the sweep routes use of the REST service: the store folder and the registry's lookup."""
+
+    def __init__(self, store_dir):
+        self.store_dir = store_dir
+
+    async def get(self, study_id):
+        store.existing_study_path(self.store_dir, study_id)
+        return study_id
+
+
+def _check_service_views(store_dir, study_id, data):
+    import asyncio
+
+    from service import plots
+    from service.adapter import StudyUnknown
+    from service.app import create_app
+    from service.results import open_study
+    from service.routes import sweeps
+
+    service = _Service(store_dir)
+    listed = asyncio.run(sweeps.list_values(study_id, service))
+    assert listed["field"] == "speed_kmh" and listed["units"] == "km/h"
+    assert [(v["value"], v["status"]) for v in listed["values"]] == [(200.0, "completed"), (300.0, "completed")]
+    child = asyncio.run(sweeps.get_value(study_id, 1, service))
+    assert child["status"] == "completed" and child["id"] == sweep.child_id(study_id, 1)
+    summary = asyncio.run(sweeps.get_value_summary(study_id, 1, service))["summary"]
+    assert summary["status"] == "completed"
+    series = asyncio.run(sweeps.get_value_series(study_id, 1, "acceleration:car1.body.z", service))
+    child_dir, child_id = sweep.child_store(store_dir, study_id, 1)
+    expected = runner.read_response(child_dir, child_id, "acceleration:car1.body.z")["mean"]
+    np.testing.assert_array_equal(np.asarray(series["mean"], dtype=float), expected)
+    png = asyncio.run(sweeps.get_value_plot(study_id, 1, "statistics-1", service)).body
+    assert png.startswith(plots.PNG_SIGNATURE)
+    with pytest.raises(StudyUnknown):
+        asyncio.run(sweeps.get_value(study_id, 2, service))
+    # the sweep's own plots: one per response, against the swept value
+    parent = open_study(store_dir, study_id)
+    assert sorted(plots.catalog(parent)) == [f"sweep-{k}" for k in range(len(data["responses"]))]
+    assert plots.render(parent, "sweep-1").startswith(plots.PNG_SIGNATURE)
+    paths = set(create_app().openapi()["paths"])
+    assert {"/studies/{study_id}/sweep", "/studies/{study_id}/sweep/{k}/responses/{response}"} <= paths

@@ -110,6 +110,8 @@ def consolidate(path: Path) -> None:
     """
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part")
+        # a sweep's child studies live in a plain folder of the root (workers/sweep.py): not a node
+        warnings.filterwarnings("ignore", message="Object at sweep_values is not recognized")
         zarr.consolidate_metadata(str(path), zarr_format=3)
 
 
