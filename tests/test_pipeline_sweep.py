@@ -118,3 +118,18 @@ def _check_service_views(store_dir, study_id, data):
     assert plots.render(parent, "sweep-1").startswith(plots.PNG_SIGNATURE)
     paths = set(create_app().openapi()["paths"])
     assert {"/studies/{study_id}/sweep", "/studies/{study_id}/sweep/{k}/responses/{response}"} <= paths
+
+
+def test_a_sweep_runs_on_a_dask_cluster_through_the_ordinary_resume(small_study, dask_client, tmp_path):
+    data = small_study(sweep={"track.pad_stiffness": [6.0e7, 1.2e8]})
+    study_id = runner.create_study(data, tmp_path)
+    outcome = runner.resume(study_id, tmp_path, client=dask_client)
+    assert outcome.status == "completed", outcome.summary
+    assert runner.study_status(tmp_path, study_id).status == "completed"
+    group = xr.open_zarr(store.study_path(tmp_path, study_id), group="sweep", consolidated=False).load()
+    assert group.sweep.attrs["units"] == "N/m" and list(group.sweep.values) == [6.0e7, 1.2e8]
+    # a stiffer pad: a smaller rail deflection under the same train
+    rail = np.abs(group.peak_mean.sel(response="displacement:rail.z@x=10").values)
+    assert rail[1] < rail[0], rail
+    child_dir, child = sweep.child_store(tmp_path, study_id, 1)
+    assert runner.read_spec(child_dir, child).track.pad_stiffness == 1.2e8
