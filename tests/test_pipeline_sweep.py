@@ -31,7 +31,7 @@ def test_sweep_fields_are_validated_with_their_paths(small_study):
     assert [c["speed_kmh"] for c in children] == [200.0, 300.0] and all("sweep" not in c for c in children)
 
 
-def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path):
+def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsys):
     data = small_study(sweep={"speed_kmh": [200.0, 300.0]}, limits=LIMITS)
     study_id = runner.create_study(data, tmp_path)
     path = store.study_path(tmp_path, study_id)
@@ -74,6 +74,15 @@ def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path):
     assert summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"] == \
         pytest.approx(float(group.peak_mean.sel(sweep=300.0, response="acceleration:car1.body.z")))
     _check_service_views(tmp_path, study_id, data)
+    # the CLI's summary: one row per value
+    from service.commands.run import _print_summary
+
+    capsys.readouterr()
+    _print_summary(runner.read_summary(tmp_path, study_id))
+    printed = capsys.readouterr().out
+    assert "sweep of speed_kmh [km/h]" in printed and printed.count("completed") == 2, printed
+    peak = summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"]
+    assert f"{peak:.4g}" in printed
 
 
 class _Service:

@@ -241,6 +241,21 @@ def _print_summary(summary: dict, headline: str | None = None) -> None:
         console = Console(highlight=False, width=160)
     if headline:
         print(headline)
+    swept = summary.get("sweep")
+    if swept:       # a sweep (workers/sweep.py): one row per value, its status and peak |mean| per response
+        from rich.markup import escape
+
+        table = Table(title=escape(f"sweep of {swept['field']} [{swept['units']}]"), title_justify="left")
+        names = list(swept["children"][0]["peaks"]) if swept["children"] else []
+        for column in ("value", "status", *(f"peak mean {n}" for n in names),
+                       *(f"P({n}) ± s.e." for n in (swept["children"][0]["limits"] if swept["children"] else {}))):
+            table.add_column(column, justify="right")
+        for child in swept["children"]:
+            limits = [f"{_num(e['exceedance_probability'])} ± {_num(e['standard_error'])}"
+                      for e in child["limits"].values()]
+            table.add_row(f"{child['value']:g}", child["status"],
+                          *(_num(child["peaks"][n]["peak_mean"]) for n in names), *limits)
+        console.print(table)
     responses = summary.get("responses", {})
     if responses:
         table = Table(title=f"{summary.get('analysis', '')} study {summary.get('study_id', '')}", title_justify="left")
