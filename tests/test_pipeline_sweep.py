@@ -142,3 +142,24 @@ def test_a_sweep_runs_on_a_dask_cluster_through_the_ordinary_resume(small_study,
     assert rail[1] < rail[0], rail
     child_dir, child = sweep.child_store(tmp_path, study_id, 1)
     assert runner.read_spec(child_dir, child).track.pad_stiffness == 1.2e8
+
+
+def test_a_pdem_sweep_gathers_each_values_pdem_statistics(small_study, tmp_path):
+    pad = {"random": ["k_pc"], "k_pc": {"mean": 79e6, "std": 20e6, "shared": True}}
+    data = small_study(analysis="pdem", random_parameters=pad, design={"method": "glp", "n": 3},
+                       responses=["acceleration:car1.body.z"], limits={"acceleration:car1.body.z": 0.13},
+                       sweep={"speed_kmh": [200.0, 250.0]})
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed", outcome.summary
+    group = xr.open_zarr(outcome.path, group="sweep", consolidated=False).load()
+    for k, speed in enumerate((200.0, 250.0)):
+        child_dir, child = sweep.child_store(tmp_path, outcome.study_id, k)
+        pdem = xr.open_zarr(store.existing_study_path(child_dir, child), group="pdem", consolidated=False).load()
+        mean, std = pdem["mean"].isel(response=0).values, pdem["std"].isel(response=0).values
+        i = int(np.nanargmax(np.abs(mean)))
+        got = group.sel(sweep=speed, response="acceleration:car1.body.z")
+        assert float(got.peak_mean) == mean[i] and float(got.std_at_peak) == std[i] and std[i] > 0
+        assert float(got.lower_at_peak) <= float(got.peak_mean) <= float(got.upper_at_peak)
+        limits = xr.open_zarr(store.existing_study_path(child_dir, child), group="limits", consolidated=False).load()
+        assert float(group.standard_error.sel(sweep=speed).item()) == \
+            float(limits.standard_error.sel(limit="acceleration:car1.body.z"))
