@@ -18,7 +18,16 @@ name                    what                                                    
                         exceedance
 ``sensitivity-K``       max|response| and Δ (Eq. 25) per level and factor           sensitivity
                         (Figs 10c, 11)
+``envelope-N``          a zone's envelope along x: the mean and bounds over the     zone selectors
+                        window, the running maximum's mean and bounds, and with a   (all but
+                        limit its exceedance probability at each position           sensitivity)
+                        (N: the zone's index among the zones, group zones/<N + 1>)
+``sweep-K``             a sweep: the peak mean, the std and the bounds there, and   sweeps
+                        each limit's exceedance probability (± its error) against
+                        the swept value (group ``sweep``)
 ======================  ==========================================================  ==================
+
+A sweep's own study offers only the ``sweep-K`` plots; each value's child study offers its own.
 
 Displayed units: displacements in mm and forces in kN (axis labels say so); everything else SI.
 """
@@ -64,6 +73,12 @@ def _scale(units: str) -> tuple[float, str]:
 def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
     """The plots the study's store can draw now, by name."""
     plots: dict[str, PlotInfo] = {}
+    if study.spec.sweep:
+        if store.has_group(study.path, "sweep"):
+            for k, requested in enumerate(study.requested):
+                plots[f"sweep-{k}"] = PlotInfo(f"sweep-{k}", f"Against {next(iter(study.spec.sweep))}: {requested}",
+                                               requested, "")
+        return plots
     analysis = study.analysis
     completed = study.completed_points().size
 
@@ -90,6 +105,10 @@ def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
                 add("extreme", k, "Extreme value distribution and exceedance", "")
         if analysis == "sensitivity" and study.stage_done("sensitivity", 0):
             add("sensitivity", k, "Sensitivity of the peak per level", "Figs 10c, 11")
+    for n, zone in enumerate(study.spec.zones):
+        if study.stage_done("zones", n):
+            name = f"envelope-{n}"
+            plots[name] = PlotInfo(name, f"Envelope along x: {zone.selector}", zone.selector, "")
     return plots
 
 
@@ -444,6 +463,83 @@ def _sensitivity(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
     return fig
 
 
+def _envelope(study: StoredStudy, n: int, info: PlotInfo) -> Figure:
+    from workers.zones import group_name
+
+    zone = store.open_group(study.path, group_name(n)).drop_vars(["mean", "std", "lower", "upper"]).load()
+    factor, unit = _scale(str(zone.attrs["units"]))
+    x = zone.position.values
+    scale = {"both": "|z|", "upper": "z", "lower": "-z"}[str(zone.attrs["side"])]
+    limited = "exceedance_probability" in zone
+    fig = _figure(10, 8.5 if limited else 6.0)
+    axes = fig.subplots(3 if limited else 2, 1, sharex=True)
+    top, middle = axes[0], axes[1]
+    top.fill_between(x, zone.lower_min.values * factor, zone.upper_max.values * factor, color="C0", alpha=0.2,
+                     label=f"bounds over the window (p_target = {zone.attrs['p_target']:g})")
+    top.plot(x, zone.mean_max.values * factor, color="C0", label="largest mean")
+    top.plot(x, zone.mean_min.values * factor, color="C0", ls="--", label="smallest mean")
+    top.set(ylabel=f"{zone.attrs['variable']} [{unit}]", title="envelope of the statistics over the window")
+    middle.fill_between(x, zone.maximum_lower.values * factor, zone.maximum_upper.values * factor, color="C1",
+                        alpha=0.25, label="bounds of W")
+    middle.plot(x, zone.maximum_mean.values * factor, color="C1", label="mean of W")
+    limit = zone.attrs.get("limit")
+    if limited and limit != "none":
+        value = float(limit) * factor * (-1.0 if zone.attrs["side"] == "lower" else 1.0)
+        middle.axhline(value, color="C3", lw=1.0, label=f"limit on {scale}")
+    middle.set(ylabel=f"W = max {scale} [{unit}]", title="running maximum over the window at each position")
+    if limited:
+        bottom = axes[2]
+        floor = 1e-4
+        p = zone.exceedance_probability.values
+        bottom.errorbar(x, np.maximum(p, floor), yerr=zone.standard_error.values, fmt="o", ms=3, color="C3",
+                        label="points (± binomial error)")
+        if np.isfinite(zone.pdem_exceedance.values).any():
+            bottom.plot(x, np.maximum(zone.pdem_exceedance.values, floor), color="C2", label="GDEE of W")
+        bottom.set_yscale("log")
+        bottom.set_ylim(floor * 0.5, 2.0)
+        bottom.set(ylabel="P(W beyond the limit)", title="exceedance probability at each position")
+    axes[-1].set_xlabel("x from the start of the random zone [m]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(info.title)
+    return fig
+
+
+def _sweep(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
+    group = store.open_group(study.path, "sweep").load()
+    response = study.requested[k]
+    figures = group.sel(response=response)
+    factor, unit = _scale(str(figures.response_units.values))
+    x = group.sweep.values
+    limited = "exceedance_probability" in group
+    fig = _figure(9, 8.0 if limited else 5.0)
+    axes = np.atleast_1d(fig.subplots(2 if limited else 1, 1, sharex=True))
+    top = axes[0]
+    mean = figures.peak_mean.values * factor
+    top.fill_between(x, figures.lower_at_peak.values * factor, figures.upper_at_peak.values * factor, color="C0",
+                     alpha=0.2, label="bounds at the peak")
+    top.errorbar(x, mean, yerr=figures.std_at_peak.values * factor, fmt="o-", color="C0", capsize=3,
+                 label="peak mean ± std")
+    top.set(ylabel=f"{response} [{unit}]", title="largest |mean| of each value")
+    if limited:
+        bottom = axes[1]
+        floor = 1e-4
+        for j, name in enumerate(group.limit.values):
+            p = group.exceedance_probability.values[:, j]
+            bottom.errorbar(x, np.maximum(p, floor), yerr=group.standard_error.values[:, j], fmt="o-", ms=4,
+                            capsize=3, color=f"C{j + 1}", label=f"P({name} exceeded) ± error")
+        bottom.set_yscale("log")
+        bottom.set_ylim(floor * 0.5, 2.0)
+        bottom.set(ylabel="exceedance probability", title="limits over the passage")
+    axes[-1].set_xlabel(f"{group.sweep.attrs['long_name']} [{group.sweep.attrs['units']}]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(info.title)
+    return fig
+
+
 _DRAW: dict[str, Callable[[StoredStudy, int, PlotInfo], Figure]] = {
     "histories": _histories,
     "statistics": _statistics,
@@ -452,4 +548,6 @@ _DRAW: dict[str, Callable[[StoredStudy, int, PlotInfo], Figure]] = {
     "pdem-vs-mcs": _pdem_vs_mcs,
     "extreme": _extreme,
     "sensitivity": _sensitivity,
+    "envelope": _envelope,
+    "sweep": _sweep,
 }

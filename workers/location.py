@@ -181,6 +181,9 @@ class RemotePath:
     def write_bytes(self, data: bytes) -> None:
         self.fs.pipe_file(self.key, data)
 
+    def write_text(self, text: str, encoding: str = "utf-8") -> None:
+        self.write_bytes(text.encode(encoding))
+
     def unlink(self, missing_ok: bool = False) -> None:
         try:
             self.fs.rm_file(self.key)
