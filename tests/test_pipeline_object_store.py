@@ -257,3 +257,21 @@ def test_the_rest_service_serves_an_s3_store_with_its_registry_on_a_local_disk(s
         http.close()
         server.terminate()
         server.wait(timeout=60)
+
+
+def test_the_service_settings_take_a_store_url_and_keep_the_registry_on_a_local_disk(monkeypatch):
+    from pydantic import ValidationError
+
+    from service.registry_sync import default_registry_path
+    from service.settings import Settings
+
+    monkeypatch.delenv("TBTSS_REGISTRY", raising=False)
+    monkeypatch.setenv("TBTSS_STORE", "s3://bucket/team-a/")
+    settings = Settings()
+    assert isinstance(settings.store, location.RemotePath) and str(settings.store) == "s3://bucket/team-a"
+    assert settings.registry_path == Path("tbtss-registry/s3-bucket-team-a.sqlite3")
+    assert default_registry_path("s3://bucket/team-a") == settings.registry_path      # the CLI's follower: the same
+    assert Settings(store="studies").registry_path == Path("studies/registry.sqlite3")   # local: as before
+    assert Settings(registry="/var/lib/tbtss/r.sqlite3").registry_path == Path("/var/lib/tbtss/r.sqlite3")
+    with pytest.raises(ValidationError, match="credentials"):
+        Settings(store="s3://AKIA:secret@bucket/team-a")
