@@ -6,8 +6,9 @@ Credentials and the endpoint come from the environment (``AWS_ACCESS_KEY_ID``, `
 is started after they are set, so its spawned workers inherit them.
 
 The studies here are ``slow``: every zarr call is a few HTTP requests to a Python server, and on
-this shared 2-core machine at a load average of 20-28 a 6-point study took 400 s in one process
-(docs/pipeline.md §3a). The location checks run in the default suite.
+this shared 2-core machine at a load average of 20-28 a 6-point study took 400 s in one process;
+at a load of 4-8 the three took 81 s (quick study), 138 s (killed worker + resume) and 70 s
+(REST service). The location and settings checks run in the default suite.
 """
 
 import json
