@@ -119,6 +119,48 @@ def test_help_and_examples_answer_without_importing_numba():
     assert "quick-pdem" in done.stdout and "usage: tbtss" in done.stdout
 
 
+def test_validate_answers_without_numba_and_finds_what_the_model_finds(tmp_path, small_study):
+    """``tbtss validate`` (every bundled example, then a spec whose two responses select one pad) runs
+    in a fresh process that never imports numba, the pipeline or the compiled time loop; the wall and
+    CPU seconds of the first validation (imports included) are printed for the record."""
+    clash = tmp_path / "clash.yaml"
+    clash.write_text(yaml.safe_dump(small_study(responses=["displacement:rail.z@x=10", "displacement:rail.z@x=10.1"])))
+    code = ("import resource, sys, time\n"
+            "from service.cli import main\n"
+            "start = time.perf_counter()\n"
+            "codes = [main(['validate', 'quick'])]\n"
+            "wall = time.perf_counter() - start\n"
+            "usage = resource.getrusage(resource.RUSAGE_SELF)\n"
+            "from workers.examples import example_names\n"
+            "codes += [main(['validate', name]) for name in example_names()]\n"
+            f"codes.append(main(['validate', {str(clash)!r}]))\n"
+            "heavy = sorted(m for m in ('numba', 'xarray', 'zarr', 'dask', 'distributed', 'tbtss_core.dynamics')\n"
+            "               if m in sys.modules)\n"
+            "print('CODES', codes, 'HEAVY', heavy)\n"
+            "print('FIRST', round(wall, 2), 'wall', round(usage.ru_utime + usage.ru_stime, 2), 'cpu')\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    lines = {line.split()[0]: line for line in done.stdout.splitlines() if line.split()[:1] in (["CODES"], ["FIRST"])}
+    assert lines["CODES"] == f"CODES {[0] * (len(example_names()) + 1) + [1]} HEAVY []", lines
+    print(lines["FIRST"])                                   # wall and CPU s of `tbtss validate quick`
+    assert "select the same DOF of the model" in done.stderr and "responses" in done.stderr
+
+
+def test_the_track_alone_resolves_the_names_the_model_resolves(small_study):
+    """``tbtss validate`` resolves the responses on the track alone (``workers.response_names``); the
+    built model resolves the same stored names (vertical and 3D, rail pads, mid-bays and blocks)."""
+    from workers import context, response_names
+
+    vertical = small_study(responses=["displacement:rail.z@x=10", "acceleration:rail.z@x=11.2",
+                                      "displacement:sleeper.z@x=9.8", "displacement:ballast.z@x=12.1",
+                                      "acceleration:car1.body.z", "wheel_rail_force:car1.wheelset1"])
+    for data in (vertical, example_data("quick-3d")):
+        spec = validate_spec(data)
+        assert response_names.resolve(spec) == context.layout_for(spec).requested_to_resolved
+        assert response_names.problems(spec) == []
+
+
 def test_studies_and_show_list_and_describe_a_store(tmp_path, small_study, small_rail, capsys):
     from workers import runner
 

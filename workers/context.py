@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from tbtss_core import Model, SimulationSpec, build_model
+from workers import response_names
 from workers.study_spec import VARIABLES, WHEEL_VARIABLES, StudySpec, parse_response, validate_spec
 
 #: Models kept per worker process (a model holds its irregularity under every wheel at every step).
@@ -197,12 +198,4 @@ def step_times(steps: np.ndarray, dt: float) -> np.ndarray:
 def layout_for(spec: StudySpec, *, full_rate: bool | None = None) -> Layout:
     """The layout of a study (builds or reuses the model)."""
     model = cached_model(spec.simulation_spec(full_rate=full_rate))
-    mapping = {}
-    for name in spec.responses:
-        variable, target = parse_response(name)
-        resolved = target if variable in WHEEL_VARIABLES else model.requested_names[target]
-        mapping[name] = f"{variable}:{resolved}"
-    if len(set(mapping.values())) != len(mapping):
-        clash = [name for name in mapping if list(mapping.values()).count(mapping[name]) > 1]
-        raise ValueError(f"responses {clash} select the same DOF of the model ({mapping[clash[0]]})")
-    return Layout(spec, model, mapping)
+    return Layout(spec, model, response_names.resolve(spec, model.requested_names))

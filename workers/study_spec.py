@@ -48,11 +48,21 @@ from tbtss_core.names import (  # noqa: F401  (re-exported: the workers' and the
     parse_response,
     response_units,
 )
-from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters
-from tbtss_core.probability.design import DesignMethod
-from tbtss_core.probability.kernel_density import DEFAULT_WIDTH_FACTOR
-from tbtss_core.probability.pdem import DEFAULT_CELLS_PER_STD, Density, Limiter, Stepping
-from tbtss_core.probability.random_parameters import DEFAULT_RANDOM_TYPES, ParameterTypeName
+from tbtss_core.probability.options import (  # numba-free: validating a spec never loads the solvers
+    DEFAULT_CELLS_PER_STD,
+    DEFAULT_P_TARGET,
+    DEFAULT_WIDTH_FACTOR,
+    Density,
+    DesignMethod,
+    Limiter,
+    Stepping,
+)
+from tbtss_core.probability.random_parameters import (
+    DEFAULT_RANDOM_TYPES,
+    PARAMETER_TYPES,
+    ParameterTypeName,
+    RandomParameters,
+)
 from tbtss_core.spec import (
     MAX_SEED,
     SECTIONS_BY_MODEL,

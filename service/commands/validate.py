@@ -1,4 +1,4 @@
-"""``tbtss validate SPEC``: every problem with its field path; exit 1 if any; nothing written."""
+"""``tbtss validate SPEC``: every problem with its field path; exit 1 if any; nothing written; no numba."""
 
 from __future__ import annotations
 
@@ -14,13 +14,15 @@ def add_commands(subparsers) -> None:
 
 
 def validate(args) -> int:
+    # the spec's rules and the responses resolved on the track alone: no vehicle, no compiled kernels,
+    # no numba (well under 2 s; tests/test_pipeline_cli.py); `tbtss run` builds the whole model
     from service.commands.run import load_spec_argument
-    from workers.runner import check_spec
+    from workers import response_names
     from workers.study_spec import SpecError
 
     try:
         spec = load_spec_argument(args.spec)
-        problems = check_spec(spec)
+        problems = response_names.problems(spec)
     except SpecError as error:
         problems = error.problems
     if problems:

@@ -30,11 +30,12 @@ from dataclasses import dataclass
 from functools import lru_cache, partial
 from typing import Literal, Protocol
 
-import numba
 import numpy as np
 import scipy.fft
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 from scipy.interpolate import CubicSpline
+
+from tbtss_core.lazy_jit import njit_on_first_call
 
 SpectrumName = Literal[
     "none",
@@ -486,7 +487,7 @@ class _GridProfile:
         return self._hermite(x, self.dz, self.d2z)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit_on_first_call(cache=True, nogil=True)
 def _hermite_uniform(x, x0, spacing, f, df, out):  # pragma: no cover - compiled
     """Cubic Hermite interpolation of (f, df) tabulated at x0 + i·spacing, written into out."""
     last = f.size - 2
@@ -739,7 +740,7 @@ class _HarmonicSumProfile:
         return self._evaluate(x, True)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit_on_first_call(cache=True, nogil=True)
 def _harmonic_sum(x, a, k, phi, derivative, out):  # pragma: no cover - compiled
     """out = Σ_j a_j cos(k_j x + φ_j), or its x-derivative."""
     for i in range(x.size):

@@ -28,12 +28,11 @@ from scipy import special
 from scipy.stats import qmc
 
 from .discrepancy import _squared_centered_discrepancy, gf_discrepancy, squared_centered_discrepancy
+from .options import DESIGN_METHODS, DesignMethod  # noqa: F401  (re-exported)
 from .probabilities import gf_rearrange, marginal_space, voronoi_probabilities
 from .random_parameters import RandomParameters
 
-DesignMethod = Literal["gp", "glp", "sobol", "halton", "random", "grid"]
 ProbabilityMethod = Literal["equal", "voronoi"]
-DESIGN_METHODS: tuple[str, ...] = ("gp", "glp", "sobol", "halton", "random", "grid")
 
 # Machine-epsilon clip so that Φ⁻¹ stays finite for any generator's output.
 _UNIT_EPS = 2.0**-53

@@ -38,8 +38,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
-DEFAULT_WIDTH_FACTOR = 0.6
-"""c of h_q = c · std of the neighbours' response differences (docs/probability.md §4b)."""
+from .options import DEFAULT_WIDTH_FACTOR  # noqa: F401  (re-exported)
 
 # Kernels are cut at this many widths (Φ(−9) ≈ 1e-19, below double-precision resolution of 1).
 _CUT = 9.0

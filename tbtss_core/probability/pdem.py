@@ -45,21 +45,12 @@ import numpy as np
 from numba import njit
 
 from .kernel_density import DEFAULT_WIDTH_FACTOR, _kernel_kernel, design_neighbours, mixture_cdf, mixture_quantile
+from .options import DEFAULT_CELLS_PER_STD, DEFAULT_P_TARGET, DENSITIES, Density, Limiter, Stepping  # noqa: F401
 
-Limiter = Literal["superbee", "minmod", "van-leer"]
 _LIMITER_CODES = {"superbee": 0, "minmod": 1, "van-leer": 2}
-Stepping = Literal["shift", "substep"]
-Density = Literal["gdee", "kernel"]
-DENSITIES: tuple[str, ...] = ("gdee", "kernel")
 Sided = Literal["two", "upper"]
 SIDES: tuple[str, ...] = ("two", "upper")
 _STEPPING_CODES = {"shift": 0, "substep": 1}
-
-DEFAULT_CELLS_PER_STD = 1000.0
-"""Cells per σ_max of the automatic grid (docs/probability.md, "grid")."""
-
-DEFAULT_P_TARGET = 0.9974
-"""p_target of the paper's interval estimate (Section 3.3)."""
 
 
 @njit(cache=True, inline="always")
