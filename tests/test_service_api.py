@@ -130,6 +130,22 @@ class Api:
     def log(self) -> str:
         return self.log_path.read_text(errors="replace")
 
+    def raw_status(self, method: str, path: str) -> int:
+        """The status of a request whose path is sent byte for byte: httpx (like a browser) removes dot
+        segments, so ``/studies/..`` would reach the server as ``/``, the home page's redirect."""
+        import http.client
+
+        connection = http.client.HTTPConnection("127.0.0.1", self.port, timeout=300)
+        try:
+            connection.putrequest(method, path, skip_accept_encoding=True)
+            for name, value in self.http.headers.items():
+                if name.lower() == "authorization":
+                    connection.putheader(name, value)
+            connection.endheaders()
+            return connection.getresponse().status
+        finally:
+            connection.close()
+
     def stop(self) -> bool:
         """SIGTERM; True if the service shut down gracefully (uvicorn re-raises the signal at the end)."""
         self.http.close()
@@ -366,8 +382,6 @@ def test_specs_over_a_limit_are_refused_naming_the_limit(api, quick, small_study
     assert stored_studies(api) == before
 
 
-@pytest.mark.xfail(strict=False, reason="known defect found at the end of stop 10: GET /studies/.. no longer "
-                   "answers 404 after the API grew its pages and downloads; to be fixed next stop")
 def test_unknown_or_malformed_ids_and_names_are_404_and_nothing_outside_the_store_is_touched(api, quick):
     _, study, _ = quick
     sid = study["id"]
@@ -381,11 +395,11 @@ def test_unknown_or_malformed_ids_and_names_are_404_and_nothing_outside_the_stor
               "/studies/{}/plots/histories-0.png"]
     for bad in bad_ids:
         for route in routes:
-            answer = api.http.get(route.format(bad))
-            assert answer.status_code == 404, (route, bad, answer.text)
-        for method_params in ({}, {"purge": "true"}):
-            answer = api.http.delete(f"/studies/{bad}", params=method_params)
-            assert answer.status_code == 404, (bad, answer.text)
+            assert api.raw_status("GET", route.format(bad)) == 404, (route, bad)
+        for query in ("", "?purge=true"):
+            assert api.raw_status("DELETE", f"/studies/{bad}{query}") == 404, (bad, query)
+    # what a browser or httpx sends for /studies/.. is the home page: a redirect to the study list
+    assert api.http.get("/studies/..").status_code == 307 and api.http.get("/studies/..").headers["location"] == "/ui"
     bad_names = {"plots": ["..%2F..%2Fregistry.sqlite3", "histories-99", "histories-0.png%2F..%2F..%2Fx", "%2E%2E",
                            "pdf-contour-0", "histories--1"],
                  "responses": ["..%2F..%2Fzarr.json", "..%2Fregistry.sqlite3", "displacement:rail.z@x=99",
