@@ -102,8 +102,6 @@ def test_hand_started_workers_get_the_worker_environment(bare_workers):
     assert "NUMBA_CACHE_DIR" not in initial[names["worker-preload"]]
 
 
-@pytest.mark.xfail(strict=False, reason="known defect found at the end of stop 10: on a fresh clone one kernel "
-                   "cache file still lands in the source tree's __pycache__; to be fixed next stop")
 def test_a_study_on_bare_workers_never_writes_kernels_into_the_source_tree(bare_workers, small_study, tmp_path):
     client, cache = bare_workers
     before = pycache_kernels()
@@ -116,3 +114,36 @@ def test_a_study_on_bare_workers_never_writes_kernels_into_the_source_tree(bare_
     after = pycache_kernels()
     touched = [str(p) for p, mtime in after.items() if before.get(p) != mtime or mtime >= started]
     assert touched == []
+
+
+def test_a_process_that_imports_the_core_with_no_cache_folder_set_caches_outside_the_source_tree(tmp_path):
+    """The defect found on fresh clones: the scheduler unpickles the task graph, importing
+    ``tbtss_core`` with no ``NUMBA_CACHE_DIR``, and the contact law's eagerly compiled ufunc was cached
+    into ``tbtss_core/model/__pycache__``. Importing ``tbtss_core`` now sets the folder first
+    (``tbtss_core.numba_cache``): ``TBTSS_NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba``."""
+    env = {k: v for k, v in os.environ.items() if k not in BARE}
+    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path))
+    before = pycache_kernels()
+    started = time.time_ns()
+    code = ("import os, sys\n"
+            "import tbtss_core.model.contact as contact\n"
+            "print(os.environ['NUMBA_CACHE_DIR'])\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [str(tmp_path / ".cache" / "tbtss" / "numba")]
+    assert any((tmp_path / ".cache" / "tbtss" / "numba").rglob("contact.hertz_force-*.nbi"))
+    after = pycache_kernels()
+    assert [str(p) for p, mtime in after.items() if before.get(p) != mtime or mtime >= started] == []
+
+
+@pytest.mark.parametrize("environment", [{}, {"NUMBA_CACHE_DIR": "/tmp/a"}, {"TBTSS_NUMBA_CACHE_DIR": "/tmp/b"},
+                                         {"NUMBA_CACHE_DIR": "/tmp/a", "TBTSS_NUMBA_CACHE_DIR": "/tmp/b"}])
+def test_the_preload_and_the_core_choose_the_same_cache_folder(environment, monkeypatch):
+    from tbtss_core import numba_cache
+
+    for name in ("NUMBA_CACHE_DIR", "TBTSS_NUMBA_CACHE_DIR"):
+        monkeypatch.delenv(name, raising=False)
+    for name, value in environment.items():
+        monkeypatch.setenv(name, value)
+    assert preload.default_numba_cache_dir() == numba_cache.default_numba_cache_dir()

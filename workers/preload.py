@@ -27,8 +27,7 @@ Subnormal numbers need no process setting: the compiled kernels flush them thems
 (``tbtss_core.dynamics.banded.FLUSH``). The worker records what it applied as
 ``worker.tbtss_environment`` (and :func:`report` returns it from a task), which the tests check.
 
-This module imports nothing heavy (no numba; of tbtss_core only the standard-library module
-``tbtss_core.numba_cache``, which holds the cache folder's rule for every process).
+This module imports nothing heavy (no numba, no tbtss_core).
 """
 
 from __future__ import annotations
@@ -40,13 +39,24 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tbtss_core.numba_cache import default_numba_cache_dir  # standard library only
-
 MMAP_THRESHOLD_BYTES = 16 * 1024 * 1024
 TRIM_THRESHOLD_BYTES = 65536
 THREAD_VARIABLES = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 # glibc mallopt parameters (malloc.h)
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def default_numba_cache_dir() -> str:
+    """``TBTSS_NUMBA_CACHE_DIR``, else an already set ``NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba``.
+
+    The rule of ``tbtss_core.numba_cache`` (which every process importing the core applies), written
+    again here because importing any ``tbtss_core`` module runs the package's ``__init__`` in the
+    nanny; ``tests/test_pipeline_preload.py`` checks that the two agree.
+    """
+    for name in ("TBTSS_NUMBA_CACHE_DIR", "NUMBA_CACHE_DIR"):
+        if os.environ.get(name):
+            return os.environ[name]
+    return str(Path.home() / ".cache" / "tbtss" / "numba")
 
 
 def worker_environment() -> dict[str, str]:
