@@ -21,6 +21,9 @@ name                    what                                                    
 ======================  ==========================================================  ==================
 
 Displayed units: displacements in mm and forces in kN (axis labels say so); everything else SI.
+Labels are the human names of ``workers/labels.py`` ("vertical displacement of the rail at x =
+37.515 m [mm]"), densities carry their unit ("PDF [1/mm]", on the colour bars too), and every
+figure's foot states the response's sign convention beside its stored name.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from service.results import NotAvailable, StoredStudy  # noqa: E402
-from workers import store  # noqa: E402
+from workers import labels, store  # noqa: E402
 from workers.analysis import exceedance_side  # noqa: E402
 
 #: At most this many histories are drawn in a ``histories`` plot (a random subset beyond it).
@@ -69,7 +72,8 @@ def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
 
     def add(kind: str, k: int, title: str, figure: str) -> None:
         name = f"{kind}-{k}"
-        plots[name] = PlotInfo(name, f"{title}: {study.responses[k]}", study.responses[k], figure)
+        plots[name] = PlotInfo(name, f"{title}: {labels.response_long_name(study.responses[k])}", study.responses[k],
+                               figure)
 
     extreme = set(study.spec.extreme_responses())
     for k, requested in enumerate(study.requested):
@@ -129,14 +133,29 @@ def render(study: StoredStudy, name: str) -> bytes:
     NotAvailable
         If the study offers no plot of that name (now).
     """
+    buffer = io.BytesIO()
+    figure(study, name).savefig(buffer, format="png", dpi=100)
+    return buffer.getvalue()
+
+
+def figure(study: StoredStudy, name: str) -> Figure:
+    """The matplotlib figure of one of the study's plots (what :func:`render` draws).
+
+    Raises
+    ------
+    NotAvailable
+        If the study offers no plot of that name (now).
+    """
     info = catalog(study).get(name)
     if info is None:
         raise NotAvailable(f"study {study.study_id} has no plot {name!r}")
     kind, k = name.rsplit("-", 1)
-    figure = _DRAW[kind](study, int(k), info)
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    return buffer.getvalue()
+    drawn = _DRAW[kind](study, int(k), info)
+    response = study.responses[int(k)]
+    # the foot of every figure: how the values are signed, and the stored name to select them by
+    drawn.supxlabel(f"signs: {labels.sign_convention(response)}    (stored as {response})", fontsize=7,
+                    color="0.35", x=0.01, ha="left")
+    return drawn
 
 
 # --------------------------------------------------------------------------- helpers
@@ -189,8 +208,17 @@ def exceedance_curve(z: np.ndarray, pdf: np.ndarray) -> np.ndarray:
 
 
 def _label(study: StoredStudy, k: int) -> tuple[float, str]:
+    """The display factor and the axis label of response ``k``: its human name and displayed unit."""
     factor, units = _scale(study.units(k))
-    return factor, f"{study.responses[k]} [{units}]"
+    return factor, f"{labels.response_long_name(study.responses[k])} [{units}]"
+
+
+def _density_label(study: StoredStudy, k: int, what: str = "PDF") -> str:
+    """``'PDF [1/mm]'``: a density of response ``k``'s displayed values is per its displayed unit."""
+    units = _scale(study.units(k))[1]
+    if units == "1":
+        return f"{what} [1]"
+    return f"{what} [1/{units}]" if units.isalpha() else f"{what} [1/({units})]"
 
 
 # --------------------------------------------------------------------------- drawings
@@ -278,7 +306,7 @@ def _mcs_statistics(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
         sub = fig.add_subplot(grid[1, j])
         width = (z[1] - z[0]) * factor if z.size > 1 else 1.0
         sub.bar(z * factor, histogram[j] / factor, width=width, color="C0", alpha=0.6)
-        sub.set(xlabel=label, ylabel="PDF", title=f"t = {t:.3f} s")
+        sub.set(xlabel=label, ylabel=_density_label(study, k), title=f"t = {t:.3f} s")
     return fig
 
 
@@ -289,7 +317,8 @@ def _pdem(study: StoredStudy, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return time, z, pdf, _read_stats(study, "pdem", k)
 
 
-def _contour_panel(ax, time, z, pdf, stats, factor, window: slice, p_target: float, zoom: bool) -> None:
+def _contour_panel(ax, time, z, pdf, stats, factor, window: slice, p_target: float, zoom: bool,
+                   density_label: str) -> None:
     band = _support(pdf[window])
     if zoom:
         # the enlarged view spans the bounds, with half their largest width on either side
@@ -307,7 +336,7 @@ def _contour_panel(ax, time, z, pdf, stats, factor, window: slice, p_target: flo
     ax.plot(t, stats["lower"][window] * factor, color="C3", lw=0.9, ls="--", label=f"bounds, p = {p_target:g}")
     ax.plot(t, stats["upper"][window] * factor, color="C3", lw=0.9, ls="--")
     ax.set_xlabel("time [s]")
-    ax.figure.colorbar(filled, ax=ax, label="PDF")
+    ax.figure.colorbar(filled, ax=ax, label=density_label)
 
 
 def _pdf_contour(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
@@ -316,11 +345,11 @@ def _pdf_contour(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
     p = study.spec.pdem.p_target
     fig = _figure(12, 5)
     full, zoom = fig.subplots(1, 2, width_ratios=(1.6, 1))
-    _contour_panel(full, time, z, pdf, stats, factor, slice(None), p, zoom=False)
+    _contour_panel(full, time, z, pdf, stats, factor, slice(None), p, zoom=False, density_label=_density_label(study, k))
     full.set(ylabel=label, title=f"{info.title} (density: {study.spec.pdem.density})")
     full.legend(loc="lower right", fontsize=8)
     window = _peak_window(time, stats["mean"], 0.01 * (time[-1] - time[0]))
-    _contour_panel(zoom, time, z, pdf, stats, factor, window, p, zoom=True)
+    _contour_panel(zoom, time, z, pdf, stats, factor, window, p, zoom=True, density_label=_density_label(study, k))
     zoom.set(title="enlarged around the peak of the mean")
     return fig
 
@@ -340,7 +369,7 @@ def _pdf_surface(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
     ax = fig.add_subplot(projection="3d")
     grid_t, grid_z = np.meshgrid(t, zz, indexing="ij")
     ax.plot_surface(grid_t, grid_z, density, cmap="viridis", rstride=1, cstride=1, linewidth=0, antialiased=False)
-    ax.set(xlabel="time [s]", ylabel=label, zlabel="PDF", title=info.title)
+    ax.set(xlabel="time [s]", ylabel=label, zlabel=_density_label(study, k), title=info.title)
     ax.view_init(elev=30, azim=-60)
     return fig
 
@@ -376,7 +405,7 @@ def _pdem_vs_mcs(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
         ax.bar(hz * factor, histogram[j] / factor, width=width, color="C3", alpha=0.35, label="MCS")
         band = _support(pdf[i])
         ax.plot(z[band] * factor, pdf[i][band] / factor, color="C0", lw=1.0, label="PDEM")
-        ax.set(xlabel=label, ylabel="PDF", title=f"t = {time[i]:.3f} s")
+        ax.set(xlabel=label, ylabel=_density_label(study, k), title=f"t = {time[i]:.3f} s")
         ax.legend(loc="best", fontsize=8)
     fig.suptitle(info.title)
     return fig
@@ -402,7 +431,7 @@ def _extreme(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
     # a one-sided limit (ΔP/P, Q/P) is on the signed response's maximum
     extreme = "max response" if exceedance_side(study.responses[k]) == "upper" else "max |response|"
     left.set(xlabel=f"{extreme} over {window[0]:.3f}-{window[1]:.3f} s [{_scale(study.units(k))[1]}]",
-             ylabel="PDF", title="distribution of the extreme value")
+             ylabel=_density_label(study, k), title="distribution of the extreme value")
     left.grid(alpha=0.3)
     right.semilogy(z[span] * factor, np.maximum(survival[span], floor), color="C0", label="1 - CDF")
     if shown.any():
@@ -438,7 +467,8 @@ def _sensitivity(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     reference = int(study.spec.sensitivity_settings().n_levels + 1) // 2
-    left.set(ylabel=f"max |{label}|", title=info.title)
+    name, units = label.rsplit(" [", 1)
+    left.set(ylabel=f"max |{name}| [{units}", title=info.title)
     right.set(ylabel=f"Δ [%] against S{reference} (Eq. 25)", title="change of the peak per level")
     right.axhline(0.0, color="k", lw=0.6)
     return fig

@@ -189,7 +189,7 @@ def quick(api):
     spec = api.http.get("/examples/quick").json()
     created = api.http.post("/studies", json=spec)
     assert created.status_code == 202, created.text
-    study = api.wait_for(created.json()["id"])
+    study = api.wait_for(created.json()["id"], timeout=900)   # a fresh kernel cache compiles for minutes when loaded
     return created, study, spec
 
 

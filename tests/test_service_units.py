@@ -6,6 +6,7 @@ read back here with xarray, independently of :mod:`service.results`.
 
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -140,6 +141,33 @@ def test_every_analysis_offers_its_plots_and_each_renders(stores, kind):
         decode(plots.render(study, name))
     with pytest.raises(results.NotAvailable):
         plots.render(study, f"histories-{n}")
+
+
+@pytest.mark.parametrize("kind", list(EXPECTED_PLOTS))
+def test_plot_labels_are_human_names_with_units_and_signs(stores, kind):
+    """No axis is labelled with a machine name (``displacement:rail.z@x=...``); the response's long name
+    and displayed unit label it, every density (colour bars included) carries its unit, and the figure's
+    foot gives the sign convention."""
+    from workers import labels
+
+    _, studies = stores
+    study = studies[kind]
+    for name, info in plots.catalog(study).items():
+        response = study.responses[int(name.rsplit("-", 1)[1])]
+        figure = plots.figure(study, name)
+        axes_labels = [text for ax in figure.axes for text in (ax.get_xlabel(), ax.get_ylabel(), ax.get_title())
+                       + ((ax.get_zlabel(),) if hasattr(ax, "get_zlabel") else ()) if text]
+        assert not [text for text in axes_labels + [info.title] if response in text], (name, axes_labels)
+        assert labels.response_long_name(response) in info.title
+        assert any(labels.response_long_name(response) in text and "[" in text for text in axes_labels), axes_labels
+        densities = [text for text in axes_labels if text.startswith("PDF")]
+        assert all(re.fullmatch(r"PDF \[1(/.+)?\]", text) for text in densities), densities
+        foot = figure.get_supxlabel()
+        assert labels.sign_convention(response) in foot and response in foot
+        if name.startswith("pdf-contour"):                       # the colour bars: one per panel
+            bars = [ax.get_ylabel() for ax in figure.axes if ax.get_label() == "<colorbar>"]
+            units = plots._scale(study.units(int(name.rsplit("-", 1)[1])))[1]
+            assert bars == [f"PDF [1/{units}]"] * 2, bars
 
 
 def test_block_means_keep_the_mass_of_a_density():
