@@ -159,15 +159,16 @@ def test_plot_labels_are_human_names_with_units_and_signs(stores, kind):
                        + ((ax.get_zlabel(),) if hasattr(ax, "get_zlabel") else ()) if text]
         assert not [text for text in axes_labels + [info.title] if response in text], (name, axes_labels)
         assert labels.response_long_name(response) in info.title
-        assert any(labels.response_long_name(response) in text and "[" in text for text in axes_labels), axes_labels
-        densities = [text for text in axes_labels if text.startswith("PDF")]
+        units = plots._scale(study.units(int(name.rsplit("-", 1)[1])))[1]
+        assert any(f"[{units}]" in text for text in axes_labels), axes_labels         # the displayed unit
+        densities = [text for text in axes_labels if text == "PDF" or text.startswith("PDF [")]
         assert all(re.fullmatch(r"PDF \[1(/.+)?\]", text) for text in densities), densities
         foot = figure.get_supxlabel()
         assert labels.sign_convention(response) in foot and response in foot
         if name.startswith("pdf-contour"):                       # the colour bars: one per panel
             bars = [ax.get_ylabel() for ax in figure.axes if ax.get_label() == "<colorbar>"]
-            units = plots._scale(study.units(int(name.rsplit("-", 1)[1])))[1]
-            assert bars == [f"PDF [1/{units}]"] * 2, bars
+            per = units if units.isalpha() else f"({units})"           # 1/mm, 1/(m/s^2)
+            assert bars == [f"PDF [1/{per}]"] * 2, bars
 
 
 def test_block_means_keep_the_mass_of_a_density():
