@@ -38,7 +38,7 @@ from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
-from scipy import optimize, special, stats
+from scipy import special  # scipy.stats and scipy.optimize are imported where used: validating a spec stays light
 
 from .random_fields import KarhunenLoeve, RandomFieldSpec, karhunen_loeve
 
@@ -128,7 +128,7 @@ class ParameterType(BaseModel):
         if self.distribution == "truncated-normal":
             if not self.upper_bound > self.truncation_min:
                 raise ValueError("truncation_max must exceed truncation_min")
-            mass = stats.norm.cdf((self.upper_bound - self.mean) / self.std) - stats.norm.cdf(
+            mass = special.ndtr((self.upper_bound - self.mean) / self.std) - special.ndtr(
                 (self.truncation_min - self.mean) / self.std
             )
             if not mass > 1e-6:
@@ -218,6 +218,8 @@ def _inverse_marginal(distribution: str, mean: float, std: float, lower: float, 
 
 @lru_cache(maxsize=256)
 def _frozen_marginal(distribution: str, mean: float, std: float, lower: float, upper: float) -> Any:
+    from scipy import stats
+
     if distribution == "normal":
         return stats.norm(loc=mean, scale=std)
     if distribution == "lognormal":
@@ -289,6 +291,8 @@ def nataf_gaussian_correlation(
     lo, hi = residual(-limit), residual(limit)
     if lo * hi > 0:
         raise ValueError(f"correlation {rho} is out of reach of this {distribution} marginal")
+    from scipy import optimize
+
     return float(optimize.brentq(residual, -limit, limit, xtol=1e-12))
 
 
@@ -346,7 +350,7 @@ class RandomInput(BaseModel):
             raise ValueError(f"a lognormal marginal needs mean > 0 (got {self.mean})")
         if d == "truncated-normal" and self.mean is not None and self.std is not None:
             lo, hi = self.bounds()
-            mass = stats.norm.cdf((hi - self.mean) / self.std) - stats.norm.cdf((lo - self.mean) / self.std)
+            mass = special.ndtr((hi - self.mean) / self.std) - special.ndtr((lo - self.mean) / self.std)
             if not mass > 1e-6:
                 raise ValueError(f"the truncation interval [{lo}, {hi}] keeps only {mass:.3g} of the parent normal")
         return self
@@ -414,6 +418,8 @@ def nataf_pair_gaussian_correlation(rho: float, first: RandomInput, second: Rand
     if lo * hi > 0:
         raise ValueError(f"correlation {rho} is out of reach of a {first.distribution} and a {second.distribution} "
                          f"marginal (reachable: {lo + rho:.4f} … {hi + rho:.4f})")
+    from scipy import optimize
+
     return float(optimize.brentq(residual, -limit, limit, xtol=1e-12))
 
 
