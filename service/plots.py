@@ -101,7 +101,8 @@ def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
     for n, zone in enumerate(study.spec.zones):
         if study.stage_done("zones", n):
             name = f"envelope-{n}"
-            plots[name] = PlotInfo(name, f"Envelope along x: {zone.selector}", zone.selector, "")
+            plots[name] = PlotInfo(name, f"Envelope along x: {labels.response_long_name(zone.selector)}",
+                                   zone.selector, "")
     return plots
 
 
@@ -159,7 +160,7 @@ def figure(study: StoredStudy, name: str) -> Figure:
         raise NotAvailable(f"study {study.study_id} has no plot {name!r}")
     kind, k = name.rsplit("-", 1)
     drawn = _DRAW[kind](study, int(k), info)
-    response = study.responses[int(k)]
+    response = info.response          # a response, or a zone selector (envelope-N: N counts the zones)
     # the foot of every figure: how the values are signed, and the stored name to select them by
     drawn.supxlabel(f"signs: {labels.sign_convention(response)}    (stored as {response})", fontsize=7,
                     color="0.35", x=0.01, ha="left")
