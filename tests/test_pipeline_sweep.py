@@ -1,0 +1,165 @@
+"""Sweeps: one study per value of a scalar field, child studies in the parent's folder, the ``sweep`` group."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from workers import runner, store, sweep
+from workers.study_spec import SpecError, validate_spec
+
+LIMITS = {"acceleration:car1.body.z": 0.1405}
+
+
+def test_sweep_fields_are_validated_with_their_paths(small_study):
+    cases = {
+        "sweep.speed_kmh[1]": ({"speed_kmh": [200.0, 3000.0]}, "outside the physical range"),
+        "sweep.analysis": ({"analysis": [1.0]}, "not a field of the simulation spec"),
+        "sweep.track.no_such_field": ({"track.no_such_field": [1.0]}, "not a numeric scalar"),
+        "sweep.track.pad_stiffness[0]": ({"track.pad_stiffness": [-1.0, 6e7]}, "outside the physical range"),
+    }
+    for where, (value, reason) in cases.items():
+        with pytest.raises(SpecError) as info:
+            validate_spec(small_study(sweep=value))
+        found = {p.path: p.message for p in info.value.problems}
+        assert reason in found[where], found
+    with pytest.raises(SpecError) as info:
+        validate_spec(small_study(sweep={"speed_kmh": [200.0, 200.0]}))
+    assert "distinct" in str(info.value)
+    children = validate_spec(small_study(sweep={"speed_kmh": [200.0, 300.0]})).sweep_children()
+    assert [c["speed_kmh"] for c in children] == [200.0, 300.0] and all("sweep" not in c for c in children)
+
+
+def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsys):
+    data = small_study(sweep={"speed_kmh": [200.0, 300.0]}, limits=LIMITS)
+    study_id = runner.create_study(data, tmp_path)
+    path = store.study_path(tmp_path, study_id)
+
+    # cancel once the first value has ended: the second never starts, the sweep is cancelled
+    summary = sweep.run(tmp_path, study_id, progress=lambda entry: sweep.request_cancel(tmp_path, study_id))
+    assert summary["status"] == "cancelled"
+    entries = sweep.children(tmp_path, study_id)
+    assert [e["status"] for e in entries] == ["completed", "queued"]
+    assert runner.study_status(tmp_path, study_id).status == "cancelled"
+    first_finished = runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at
+
+    # resume: the completed value is skipped (its finish time unchanged), the other runs
+    summary = sweep.run(tmp_path, study_id)
+    assert summary["status"] == "completed", summary
+    assert [e["status"] for e in sweep.children(tmp_path, study_id)] == ["completed", "completed"]
+    assert runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at == first_finished
+
+    # the sweep group: each value's figures recomputed from that child's own stored history
+    group = xr.open_zarr(path, group="sweep", consolidated=False).load()
+    assert list(group.sweep.values) == [200.0, 300.0] and group.sweep.attrs["units"] == "km/h"
+    for k, speed in enumerate((200.0, 300.0)):
+        child_dir, child = sweep.child_store(tmp_path, study_id, k)
+        child_path = store.existing_study_path(child_dir, child)
+        assert validate_spec(json.loads(store.read_attrs(child_path)["spec"]), stored=True).speed_kmh == speed
+        points = xr.open_zarr(child_path, group="points", consolidated=False).load()
+        for response in data["responses"]:
+            history = store.response_history(points, runner.response_names(child_dir, child)[response])
+            values = history.values.reshape(-1)
+            i = int(np.argmax(np.abs(values)))
+            got = group.sel(sweep=speed, response=response)
+            assert float(got.peak_mean) == pytest.approx(values[i], rel=1e-12)
+            assert float(got.std_at_peak) == 0.0          # deterministic: one history
+        limits = xr.open_zarr(child_path, group="limits", consolidated=False).load()
+        expected = float(limits.exceedance_probability.sel(limit="acceleration:car1.body.z"))
+        assert float(group.exceedance_probability.sel(sweep=speed, limit="acceleration:car1.body.z")) == expected
+    # the body's acceleration grows with the speed over the same irregularity
+    peaks = np.abs(group.peak_mean.sel(response="acceleration:car1.body.z").values)
+    assert peaks[1] > peaks[0], peaks
+    assert summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"] == \
+        pytest.approx(float(group.peak_mean.sel(sweep=300.0, response="acceleration:car1.body.z")))
+    _check_service_views(tmp_path, study_id, data)
+    # the CLI's summary: one row per value
+    from service.commands.run import _print_summary
+
+    capsys.readouterr()
+    _print_summary(runner.read_summary(tmp_path, study_id))
+    printed = capsys.readouterr().out
+    assert "sweep of speed_kmh [km/h]" in printed and printed.count("completed") == 2, printed
+    peak = summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"]
+    assert f"{peak:.4g}" in printed
+
+
+class _Service:
+    """What the sweep routes use of the REST service: the store folder and the registry's lookup."""
+
+    def __init__(self, store_dir):
+        self.store_dir = store_dir
+
+    async def get(self, study_id):
+        store.existing_study_path(self.store_dir, study_id)
+        return study_id
+
+
+def _check_service_views(store_dir, study_id, data):
+    import asyncio
+
+    from service import plots
+    from service.adapter import StudyUnknown
+    from service.app import create_app
+    from service.results import open_study
+    from service.routes import sweeps
+
+    service = _Service(store_dir)
+    listed = asyncio.run(sweeps.list_values(study_id, service))
+    assert listed["field"] == "speed_kmh" and listed["units"] == "km/h"
+    assert [(v["value"], v["status"]) for v in listed["values"]] == [(200.0, "completed"), (300.0, "completed")]
+    child = asyncio.run(sweeps.get_value(study_id, 1, service))
+    assert child["status"] == "completed" and child["id"] == sweep.child_id(study_id, 1)
+    summary = asyncio.run(sweeps.get_value_summary(study_id, 1, service))["summary"]
+    assert summary["status"] == "completed"
+    series = asyncio.run(sweeps.get_value_series(study_id, 1, "acceleration:car1.body.z", service))
+    child_dir, child_id = sweep.child_store(store_dir, study_id, 1)
+    expected = runner.read_response(child_dir, child_id, "acceleration:car1.body.z")["mean"]
+    np.testing.assert_array_equal(np.asarray(series["mean"], dtype=float), expected)
+    png = asyncio.run(sweeps.get_value_plot(study_id, 1, "statistics-1", service)).body
+    assert png.startswith(plots.PNG_SIGNATURE)
+    with pytest.raises(StudyUnknown):
+        asyncio.run(sweeps.get_value(study_id, 2, service))
+    # the sweep's own plots: one per response, against the swept value
+    parent = open_study(store_dir, study_id)
+    assert sorted(plots.catalog(parent)) == [f"sweep-{k}" for k in range(len(data["responses"]))]
+    assert plots.render(parent, "sweep-1").startswith(plots.PNG_SIGNATURE)
+    paths = set(create_app().openapi()["paths"])
+    assert {"/studies/{study_id}/sweep", "/studies/{study_id}/sweep/{k}/responses/{response}"} <= paths
+
+
+def test_a_sweep_runs_on_a_dask_cluster_through_the_ordinary_resume(small_study, dask_client, tmp_path):
+    data = small_study(sweep={"track.pad_stiffness": [6.0e7, 1.2e8]})
+    study_id = runner.create_study(data, tmp_path)
+    outcome = runner.resume(study_id, tmp_path, client=dask_client)
+    assert outcome.status == "completed", outcome.summary
+    assert runner.study_status(tmp_path, study_id).status == "completed"
+    group = xr.open_zarr(store.study_path(tmp_path, study_id), group="sweep", consolidated=False).load()
+    assert group.sweep.attrs["units"] == "N/m" and list(group.sweep.values) == [6.0e7, 1.2e8]
+    # a stiffer pad: a smaller rail deflection under the same train
+    rail = np.abs(group.peak_mean.sel(response="displacement:rail.z@x=10").values)
+    assert rail[1] < rail[0], rail
+    child_dir, child = sweep.child_store(tmp_path, study_id, 1)
+    assert runner.read_spec(child_dir, child).track.pad_stiffness == 1.2e8
+
+
+def test_a_pdem_sweep_gathers_each_values_pdem_statistics(small_study, tmp_path):
+    pad = {"random": ["k_pc"], "k_pc": {"mean": 79e6, "std": 20e6, "shared": True}}
+    data = small_study(analysis="pdem", random_parameters=pad, design={"method": "glp", "n": 3},
+                       responses=["acceleration:car1.body.z"], limits={"acceleration:car1.body.z": 0.13},
+                       sweep={"speed_kmh": [200.0, 250.0]})
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed", outcome.summary
+    group = xr.open_zarr(outcome.path, group="sweep", consolidated=False).load()
+    for k, speed in enumerate((200.0, 250.0)):
+        child_dir, child = sweep.child_store(tmp_path, outcome.study_id, k)
+        pdem = xr.open_zarr(store.existing_study_path(child_dir, child), group="pdem", consolidated=False).load()
+        mean, std = pdem["mean"].isel(response=0).values, pdem["std"].isel(response=0).values
+        i = int(np.nanargmax(np.abs(mean)))
+        got = group.sel(sweep=speed, response="acceleration:car1.body.z")
+        assert float(got.peak_mean) == mean[i] and float(got.std_at_peak) == std[i] and std[i] > 0
+        assert float(got.lower_at_peak) <= float(got.peak_mean) <= float(got.upper_at_peak)
+        limits = xr.open_zarr(store.existing_study_path(child_dir, child), group="limits", consolidated=False).load()
+        assert float(group.standard_error.sel(sweep=speed).item()) == \
+            float(limits.standard_error.sel(limit="acceleration:car1.body.z"))
