@@ -79,8 +79,8 @@ def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
     if study.spec.sweep:
         if store.has_group(study.path, "sweep"):
             for k, requested in enumerate(study.requested):
-                plots[f"sweep-{k}"] = PlotInfo(f"sweep-{k}", f"Against {next(iter(study.spec.sweep))}: {requested}",
-                                               requested, "")
+                plots[f"sweep-{k}"] = PlotInfo(f"sweep-{k}", f"Against {next(iter(study.spec.sweep))}: "
+                                               f"{labels.response_long_name(requested)}", requested, "")
         return plots
     analysis = study.analysis
     completed = study.completed_points().size
@@ -552,7 +552,7 @@ def _sweep(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
                      alpha=0.2, label="bounds at the peak")
     top.errorbar(x, mean, yerr=figures.std_at_peak.values * factor, fmt="o-", color="C0", capsize=3,
                  label="peak mean ± std")
-    top.set(ylabel=f"{response} [{unit}]", title="largest |mean| of each value")
+    top.set(ylabel=f"{labels.response_long_name(response)} [{unit}]", title="largest |mean| of each value")
     if limited:
         bottom = axes[1]
         floor = 1e-4
