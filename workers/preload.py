@@ -47,7 +47,12 @@ _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 
 
 def default_numba_cache_dir() -> str:
-    """``TBTSS_NUMBA_CACHE_DIR``, else an already set ``NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba``."""
+    """``TBTSS_NUMBA_CACHE_DIR``, else an already set ``NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba``.
+
+    The rule of ``tbtss_core.numba_cache`` (which every process importing the core applies), written
+    again here because importing any ``tbtss_core`` module runs the package's ``__init__`` in the
+    nanny; ``tests/test_pipeline_preload.py`` checks that the two agree.
+    """
     for name in ("TBTSS_NUMBA_CACHE_DIR", "NUMBA_CACHE_DIR"):
         if os.environ.get(name):
             return os.environ[name]
