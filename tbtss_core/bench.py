@@ -90,7 +90,7 @@ def _floor(model, metadata: dict) -> dict:
         per_step = sum(step_costs.solves_3d(model, reps=min(model.n_steps, 2000)).values())
         what = "the 3D track's three systems (S_vert, S_lat, A): one forward + backward substitution each per step"
     else:
-        from tbtss_core.dynamics.simulate import initial_state
+        from tbtss_core.dynamics.vertical import initial_state
 
         start = initial_state(model)
         rhs = np.random.default_rng(0).standard_normal(model.track.n_dof)

@@ -479,6 +479,9 @@ class SolverSpec(BaseModel):
     max_force_factor: float = Field(
         10.0, gt=1, le=1000, description="Runaway contact: a wheel force above this multiple of its static load stops "
         "the run.")
+    start: Literal["rest", "quasi-static"] = Field(
+        "quasi-static", description="State at t = 0: the coupled static equilibrium at rest ('rest'), or with the "
+        "track's static deflection moving with the train ('quasi-static', the vehicle at rest).")
 
     @model_validator(mode="after")
     def _stable(self) -> SolverSpec:

@@ -21,7 +21,8 @@ import numpy as np
 from numba import njit
 
 from tbtss_core.dynamics.banded import backward, backward_rows_any, forward, forward_any, forward_window
-from tbtss_core.dynamics.newmark import _dot, _rail_geometry, internal_forces
+from tbtss_core.dynamics.kernel import dot as _dot
+from tbtss_core.dynamics.newmark import _rail_geometry, internal_forces
 from tbtss_core.dynamics.newmark3d import internal_forces_3d
 
 
@@ -175,7 +176,7 @@ def vertical_pieces(model, metadata: dict, reps: int | None = None) -> dict:
         ``solve``, ``force_pass``, ``wheel_windows_and_influence``, ``predictors_and_updates``:
         CPU seconds per step.
     """
-    from tbtss_core.dynamics.simulate import initial_state
+    from tbtss_core.dynamics.vertical import initial_state
 
     spec, track = model.spec, model.track
     reps = min(model.n_steps, 5000) if reps is None else reps
@@ -222,7 +223,7 @@ def _repeat_force_pass_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, d
 def solves_3d(model, start=None, rhs: np.ndarray | None = None, reps: int = 2000) -> dict:
     """CPU seconds per step of the 3D track's three systems' solves (forward and backward
     substitution each, by rows as the 3D kernel does), by system: {S_vert, S_lat, A}."""
-    from tbtss_core.dynamics.simulate3d import initial_state_3d
+    from tbtss_core.dynamics.model3d import initial_state_3d
 
     start = initial_state_3d(model) if start is None else start
     offsets = model.track.offsets
@@ -242,7 +243,7 @@ def pieces_3d(model, reps: int | None = None) -> dict:
         ``solve`` (all three), ``solve_by_system`` ({S_vert, S_lat, A}), ``force_pass``,
         ``predictors_and_updates`` (CPU seconds per step), ``reps``.
     """
-    from tbtss_core.dynamics.simulate3d import initial_state_3d
+    from tbtss_core.dynamics.model3d import initial_state_3d
 
     spec, track = model.spec, model.track
     reps = min(model.n_steps, 3000) if reps is None else reps

@@ -8,7 +8,7 @@ import pytest
 
 from tbtss_core import SimulationSpec, build_model, simulate
 from tbtss_core.dynamics.baseline3d import plain_loop_3d
-from tbtss_core.dynamics.simulate3d import initial_state_3d, rows_at
+from tbtss_core.dynamics.model3d import initial_state_3d, rows_at
 from tbtss_core.model.creep import wheel_forces
 from tbtss_core.presets import GRAVITY, TRACK_DEFAULTS
 

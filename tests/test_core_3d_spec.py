@@ -52,7 +52,7 @@ def test_3d_names_in_a_vertical_spec_are_rejected():
 def test_vertical_specs_do_not_change_with_the_3d_fields():
     spec = SimulationSpec.model_validate({"train": "1M1T", "speed_kmh": 250.0})
     assert spec.model == "vertical"
-    assert type(build_model(spec)).__name__ == "Model"
+    assert type(build_model(spec)).__name__ == "VerticalModel"
 
 
 def test_responses_per_wheel_and_contract_names():

@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from tbtss_core import SimulationSpec, build_model, simulate
 from tbtss_core.model.contact import hertz_force
 
-core = importlib.import_module("tbtss_core.dynamics.simulate")
+core = importlib.import_module("tbtss_core.dynamics.vertical")
 
 LOAD = 76_000.0
 

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.optimize
 
-from tbtss_core.dynamics.simulate3d import WHEELSET_DOFS, _build_train
+from tbtss_core.dynamics.model3d import WHEELSET_DOFS, _build_train
 from tbtss_core.model.wheel_rail_geometry import contact_rows, forces_and_jacobian
 from tbtss_core.spec import SimulationSpec
 

@@ -438,15 +438,6 @@ def forward_any(rows, rhs, y, counter):
 
 
 @njit(cache=True)
-def backward_any(cols, inv_d, y, x, counter):
-    """:func:`backward` or :func:`backward16` by the width of ``cols``."""
-    if cols.shape[1] == 17:
-        backward16(cols, inv_d, y, x, counter)
-    else:
-        backward(cols, inv_d, y, x, counter)
-
-
-@njit(cache=True)
 def forward_window_any(rows, start, dofs, weights, z):
     """:func:`forward_window` or :func:`forward_window16` by the width of ``rows``."""
     if rows.shape[1] == 17:

@@ -19,17 +19,26 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from tbtss_core.dynamics.simulate import Model, initial_state
+from tbtss_core.dynamics.vertical import VerticalModel, initial_state
 from tbtss_core.model.contact import hertz_force
 from tbtss_core.model.sparse import lower_banded
 
 
-def plain_loop(model: Model, fields=None, n_steps: int | None = None, contact_solution: str = "exact") -> dict:
+def newmark_run(model, n_steps: int | None) -> tuple[float, float, float, float, int]:
+    """β, γ, Δt, speed and the steps of a plain-loop run (which implements Newmark-β only)."""
+    beta, gamma, am, af = model.coefficients
+    if am != 0 or af != 0:
+        raise ValueError("the plain loop implements Newmark-β only")
+    n_steps = model.n_steps if n_steps is None else min(n_steps, model.n_steps)
+    return beta, gamma, model.spec.solver.dt, model.spec.speed, n_steps
+
+
+def plain_loop(model: VerticalModel, fields=None, n_steps: int | None = None, contact_solution: str = "exact") -> dict:
     """Run the first ``n_steps`` steps with the plain loop.
 
     Parameters
     ----------
-    model : Model
+    model : VerticalModel
     fields : mapping, optional
         As for ``simulate``.
     n_steps : int, optional
@@ -48,11 +57,7 @@ def plain_loop(model: Model, fields=None, n_steps: int | None = None, contact_so
         ``track_displacement`` / ``vehicle_displacement`` at the last step.
     """
     spec, track, vehicle = model.spec, model.track, model.vehicle
-    beta, gamma, am, af = model.coefficients
-    if am != 0 or af != 0:
-        raise ValueError("the plain loop implements Newmark-β only")
-    dt, speed = spec.solver.dt, spec.speed
-    n_steps = model.n_steps if n_steps is None else min(n_steps, model.n_steps)
+    beta, gamma, dt, speed, n_steps = newmark_run(model, n_steps)
     start = initial_state(model, fields)
     M, C, K = start.mass, start.damping, start.stiffness
     S = M + gamma * dt * C + beta * dt * dt * K

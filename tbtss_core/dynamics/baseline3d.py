@@ -15,7 +15,8 @@ import time
 import numpy as np
 import scipy.linalg as sla
 
-from tbtss_core.dynamics.simulate3d import Model3D, initial_state_3d, rows_at
+from tbtss_core.dynamics.baseline import newmark_run
+from tbtss_core.dynamics.model3d import Model3D, initial_state_3d, rows_at
 from tbtss_core.model.sparse import lower_banded
 from tbtss_core.model.wheel_rail_geometry import forces_and_jacobian
 
@@ -30,11 +31,7 @@ def plain_loop_3d(model: Model3D, fields=None, n_steps: int | None = None) -> di
         ``u``, ``v``, ``a`` (full vectors [track; vehicle]) at the last step.
     """
     spec, track = model.spec, model.track
-    beta, gamma, am, af = model.coefficients
-    if am != 0 or af != 0:
-        raise ValueError("the plain loop implements Newmark-β only")
-    dt, speed = spec.solver.dt, spec.speed
-    n_steps = model.n_steps if n_steps is None else min(n_steps, model.n_steps)
+    beta, gamma, dt, speed, n_steps = newmark_run(model, n_steps)
     start = initial_state_3d(model, fields)
     M, C, K = start.mass, start.damping, start.stiffness
     nt = track.n_dof

@@ -27,21 +27,33 @@ creep damping f22/V over its ≈ 5 kg within-step mass exceeds 2/Δt below ≈ 4
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from tbtss_core.dynamics.banded import backward_rows_any, forward_any, forward_window_any
-from tbtss_core.dynamics.newmark import (
-    MAX_DISPLACEMENT,
-    NO_CONTACT_CONVERGENCE,
+from tbtss_core.dynamics.banded import backward_rows_any, forward_any
+from tbtss_core.dynamics.kernel import (
     NON_FINITE,
     OK,
-    RUNAWAY_CONTACT,
-    RUNAWAY_DISPLACEMENT,
-    _dot,
-    _matvec_add,
-    _quadratic,
-    record,
+    accumulate_energy,
+    add_window,
+    beam_forces,
+    beam_mass_times,
+    dot,
+    finish_step,
+    hermite,
+    hertz_potential,
+    keep_largest,
+    newton_failed,
+    newton_verdict,
+    predict_track,
+    predict_vehicle,
+    quadratic,
+    rail_element,
+    store_energy,
+    window_dot,
+    window_response,
 )
 from tbtss_core.model.creep import wheel_forces
 
@@ -74,42 +86,7 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
     """
     n_nodes = beam_dof0.shape[1]
     for g in range(beam_dof0.shape[0]):
-        ke = beam_k[g]
-        ce = beam_c[g]
-        k00 = ke[0, 0]
-        k01 = ke[0, 1]
-        k02 = ke[0, 2]
-        k03 = ke[0, 3]
-        k11 = ke[1, 1]
-        k12 = ke[1, 2]
-        k13 = ke[1, 3]
-        k22 = ke[2, 2]
-        k23 = ke[2, 3]
-        k33 = ke[3, 3]
-        for e in range(n_nodes - 1):
-            a = beam_dof0[g, e]
-            b = beam_dof0[g, e + 1]
-            u0 = u[a]
-            u1 = u[a + 1]
-            u2 = u[b]
-            u3 = u[b + 1]
-            f0 = k00 * u0 + k01 * u1 + k02 * u2 + k03 * u3
-            f1 = k01 * u0 + k11 * u1 + k12 * u2 + k13 * u3
-            f2 = k02 * u0 + k12 * u1 + k22 * u2 + k23 * u3
-            f3 = k03 * u0 + k13 * u1 + k23 * u2 + k33 * u3
-            if damped:
-                v0 = v[a]
-                v1 = v[a + 1]
-                v2 = v[b]
-                v3 = v[b + 1]
-                f0 += ce[0, 0] * v0 + ce[0, 1] * v1 + ce[0, 2] * v2 + ce[0, 3] * v3
-                f1 += ce[1, 0] * v0 + ce[1, 1] * v1 + ce[1, 2] * v2 + ce[1, 3] * v3
-                f2 += ce[2, 0] * v0 + ce[2, 1] * v1 + ce[2, 2] * v2 + ce[2, 3] * v3
-                f3 += ce[3, 0] * v0 + ce[3, 1] * v1 + ce[3, 2] * v2 + ce[3, 3] * v3
-            out[a] += scale * f0
-            out[a + 1] += scale * f1
-            out[b] += scale * f2
-            out[b + 1] += scale * f3
+        beam_forces(beam_dof0[g], beam_k[g], beam_c[g], damped, u, v, out, scale)
     for g in range(tors_dof.shape[0]):
         kt = tors_k[g, 0, 0]
         ct = tors_c[g, 0, 0]
@@ -157,18 +134,7 @@ def mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, ou
         out[k] = 0.0
     n_nodes = beam_dof0.shape[1]
     for g in range(beam_dof0.shape[0]):
-        me = beam_m[g]
-        for e in range(n_nodes - 1):
-            a = beam_dof0[g, e]
-            b = beam_dof0[g, e + 1]
-            x0 = x[a]
-            x1 = x[a + 1]
-            x2 = x[b]
-            x3 = x[b + 1]
-            out[a] += me[0, 0] * x0 + me[0, 1] * x1 + me[0, 2] * x2 + me[0, 3] * x3
-            out[a + 1] += me[1, 0] * x0 + me[1, 1] * x1 + me[1, 2] * x2 + me[1, 3] * x3
-            out[b] += me[2, 0] * x0 + me[2, 1] * x1 + me[2, 2] * x2 + me[2, 3] * x3
-            out[b + 1] += me[3, 0] * x0 + me[3, 1] * x1 + me[3, 2] * x2 + me[3, 3] * x3
+        beam_mass_times(beam_dof0[g], beam_m[g], x, out)
     for g in range(tors_dof.shape[0]):
         m0 = tors_m[g, 0, 0]
         m1 = tors_m[g, 0, 1]
@@ -182,29 +148,9 @@ def mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, ou
 
 
 @njit(cache=True)
-def _element(x, x_start, element_length, n_nodes):
-    s = (x - x_start) / element_length
-    e = int(np.floor(s))
-    if e < 0:
-        e = 0
-    if e > n_nodes - 2:
-        e = n_nodes - 2
-    return e, s - e
-
-
-@njit(cache=True)
 def _shape(xi, le, h, hs, lin, dlin):
     """Hermite values h and slopes hs of (w_a, θ_a, w_b, θ_b); linear lin, dlin for the roll."""
-    xi2 = xi * xi
-    xi3 = xi2 * xi
-    h[0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
-    h[1] = le * (xi - 2.0 * xi2 + xi3)
-    h[2] = 3.0 * xi2 - 2.0 * xi3
-    h[3] = le * (xi3 - xi2)
-    hs[0] = (6.0 * xi2 - 6.0 * xi) / le
-    hs[1] = 1.0 - 4.0 * xi + 3.0 * xi2
-    hs[2] = (6.0 * xi - 6.0 * xi2) / le
-    hs[3] = 3.0 * xi2 - 2.0 * xi
+    hermite(xi, le, h, hs)
     lin[0] = 1.0 - xi
     lin[1] = xi
     dlin[0] = -1.0 / le
@@ -308,38 +254,6 @@ def _generalised(side, b0, r0, f, q):
 
 
 @njit(cache=True)
-def _solve_small(a, b, n):
-    """Solve a x = b in place (b ← x) by Gaussian elimination with partial pivoting (a destroyed)."""
-    for k in range(n):
-        p = k
-        big = abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > big:
-                big = abs(a[i, k])
-                p = i
-        if p != k:
-            for j in range(n):
-                tmp = a[k, j]
-                a[k, j] = a[p, j]
-                a[p, j] = tmp
-            tmp = b[k]
-            b[k] = b[p]
-            b[p] = tmp
-        piv = a[k, k]
-        for i in range(k + 1, n):
-            fac = a[i, k] / piv
-            if fac != 0.0:
-                for j in range(k, n):
-                    a[i, j] -= fac * a[k, j]
-                b[i] -= fac * b[k]
-    for k in range(n - 1, -1, -1):
-        s = b[k]
-        for j in range(k + 1, n):
-            s -= a[k, j] * b[j]
-        b[k] = s / a[k, k]
-
-
-@njit(cache=True)
 def _lu_factor(a, piv, n):
     """LU with partial pivoting in place (a ← L\\U, unit L below the diagonal; piv the row swaps)."""
     for k in range(n):
@@ -384,621 +298,629 @@ def _lu_solve(a, piv, b, n):
         b[k] = s / a[k, k]
 
 
-@njit(cache=True)
-def _window_dot(za, sa, la, zb, sb, lb):
-    """Σ za[k]·zb[k + sa − sb] over the overlap of two windows starting at DOFs sa and sb."""
-    off = sa - sb
-    if off >= 0:
-        lim = la if la < lb - off else lb - off
-        return _dot(za, 0, zb, off, lim) if lim > 0 else 0.0
-    lim = lb if lb < la + off else la + off
-    return _dot(za, -off, zb, 0, lim) if lim > 0 else 0.0
+class Track3D(NamedTuple):
+    """The 3D track for the kernel (``track`` bundle).
 
-
-@njit(cache=True)
-def integrate_3d(step_begin, step_end, coef, iparam,
-                 beam_dof0, beam_k, beam_c, beam_m, tors_dof, tors_k, tors_c, tors_m,
-                 s1_i, s1_k, s1_c, s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c,
-                 lm_dofs, lm_values, sv_w, sl_v, a_w, offsets,
-                 rows0, inv0, rows1, inv1, rows2, inv2,
-                 vM_p, vM_i, vM_d, vC_p, vC_i, vC_d, vK_p, vK_i, vK_d, s_inv, car_dof0, wv,
-                 ws_dof, ws_car, ws_x0, wp, q_static,
-                 ut, vt, at, et, tMa, uv, vv, av, ev, vMa, gravity_v,
-                 irr_z, irr_y, rate_z, rate_y, force,
-                 rec_kind, rec_dofs, rec_w, out_u, out_v, out_a, out_f, energy, energy_state, stats):
-    """Advance the coupled 3D system from step ``step_begin`` to ``step_end`` (t = step·Δt).
-
-    Parameters
+    Attributes
     ----------
-    coef : ndarray, shape (12,)
-        Δt, β, γ, α_m, α_f, speed (m/s), contact tolerance (fraction of P), runaway force factor,
-        x of the first rail node (m), rail element length (m), rail head height above the roll
-        axis (m), friction coefficient.
-    iparam : ndarray of int, shape (10,)
-        max Newton iterations, decimation, window lengths of S_vert, S_lat, A (DOFs), wheelset
-        band, energy flag, rail damped flag, saturation flag, DOFs per car.
-    beam_* , tors_*, s1_*, s2_*, s4_*, lm_*
-        The track operator (:func:`internal_forces_3d`, :func:`mass_times_3d`).
+    beam_dof0, beam_k, beam_c, beam_m, tors_dof, tors_k, tors_c, tors_m
+        Rail bending groups and torsion groups (:func:`internal_forces_3d`).
+    s1_i, s1_k, s1_c, s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c
+        Springs on one, two and three or four DOFs (``Track3DModel.spring_groups``).
+    lm_dofs, lm_values
+        Lumped masses.
     sv_w, sl_v, a_w : ndarray of int, shape (n_nodes,)
         First DOF of each rail node in S_vert (w), S_lat (v) and A (w) (combined vector).
     offsets : ndarray of int, shape (4,)
-        Start of each system in the combined vector and its end.
-    rowsS, invS : banded LDLᵀ factors of each system's S (row storage, ``banded.BandedFactor``).
-    vX_p, vX_i, vX_d : CSR of the vehicle M, C, K.
-    s_inv : ndarray, shape (n_cars, m, m)
-        S_v⁻¹ of each car (m DOFs per car, starting at car_dof0).
-    wv : ndarray, shape (n_ws, 4, 5, 5)
-        S_v⁻¹ between the DOFs of wheelset i and those of the four wheelsets of its car.
-    ws_dof : ndarray of int, shape (n_ws, 5)
-        Vehicle DOFs (x, y, z, rx, rz) of each wheelset; ws_car its car; ws_x0 its x at t = 0.
-    wp : ndarray, shape (n_w, 13)
-        Per wheel (2k: left, 2k + 1: right of wheelset k): side, b0, r0, κ, tan δ0, λ, P, δ₀
-        (Hertz), G, f11, f22, f23, f33.
-    q_static : ndarray, shape (n_v,)
-        Generalised contact forces of the rigid-track equilibrium (subtracted from the vehicle).
-    irr_z, irr_y : ndarray, shape (n_steps + 1, n_w)
-        Irregularity of each wheel's rail (height, lateral position), tapered.
-    rate_z, rate_y : ndarray, shape (n_steps + 1, n_w) (energy) or (1, n_w)
-        Their rates at a fixed point (d/dt at the moving contact minus nothing: V·slope + taper).
-    force : ndarray, shape (n_w, 4)
-        (N, Fx, H, Mz) at the current step; updated.
-    out_f : ndarray, shape (n_out, n_w, 2)
-        Recorded N and the outward lateral force s·H.
-    energy : ndarray, shape (n_out, 7)
-        kinetic, strain (with the potential Q_static·u_v + gravity·u_v of the constant loads of the
-        rigid-track equilibrium), contact potential (Hertz with the constraint), dissipated, gravity
-        work, contact work (traction + creep power on the bodies), and the creep part of it (J).
-    energy_state : ndarray, shape (6,)
-        dissipated, contact work and creep work so far, and the last vᵀCv, contact and creep power.
-    stats : ndarray of int, shape (5,)
-
-    Returns
-    -------
-    int
-        Status code.
+        Start of each system in the combined vector, and its end.
+    rows0, inv0, rows1, inv1, rows2, inv2
+        Banded LDLᵀ factors (row storage) of each system's S.
+    rail_damped : bool
+    x_start, element_length, head : float
+        x of the first rail node, rail element length, rail head height above the roll axis, m.
+    windows : ndarray of int, shape (4,)
+        Substitution length of each rail load vector (S_vert w, S_lat head, A w, A head), DOFs.
     """
-    dt = coef[0]
-    beta = coef[1]
-    gamma = coef[2]
-    am = coef[3]
-    af = coef[4]
-    speed = coef[5]
-    tol = coef[6]
-    force_factor = coef[7]
-    x_start = coef[8]
-    le = coef[9]
-    head = coef[10]
-    mu = coef[11]
-    max_iter = iparam[0]
-    dec = iparam[1]
-    nwin0 = iparam[2]
-    nwin1 = iparam[3]
-    nwin2 = iparam[4]
-    wb = iparam[5]
-    want_energy = iparam[6] != 0
-    rail_damped = iparam[7] != 0
-    saturate = iparam[8] != 0
-    per_car = iparam[9]
-    generalised = am != 0.0 or af != 0.0
 
-    nt = ut.shape[0]
-    nv = uv.shape[0]
-    nws = ws_dof.shape[0]
+    beam_dof0: np.ndarray
+    beam_k: np.ndarray
+    beam_c: np.ndarray
+    beam_m: np.ndarray
+    tors_dof: np.ndarray
+    tors_k: np.ndarray
+    tors_c: np.ndarray
+    tors_m: np.ndarray
+    s1_i: np.ndarray
+    s1_k: np.ndarray
+    s1_c: np.ndarray
+    s2_a: np.ndarray
+    s2_b: np.ndarray
+    s2_ca: np.ndarray
+    s2_cb: np.ndarray
+    s2_k: np.ndarray
+    s2_c: np.ndarray
+    s4_i: np.ndarray
+    s4_coef: np.ndarray
+    s4_k: np.ndarray
+    s4_c: np.ndarray
+    lm_dofs: np.ndarray
+    lm_values: np.ndarray
+    sv_w: np.ndarray
+    sl_v: np.ndarray
+    a_w: np.ndarray
+    offsets: np.ndarray
+    rows0: np.ndarray
+    inv0: np.ndarray
+    rows1: np.ndarray
+    inv1: np.ndarray
+    rows2: np.ndarray
+    inv2: np.ndarray
+    rail_damped: bool
+    x_start: float
+    element_length: float
+    head: float
+    windows: np.ndarray
+
+
+class CarSolve(NamedTuple):
+    """S_v⁻¹ per car (``inverse`` (n_cars, m, m), first DOF ``dof0``, m = ``per_car``) and
+    ``compliance`` (n_ws, 4, 5, 5): S_v⁻¹ between wheelset i's DOFs and those of its car's four."""
+
+    inverse: np.ndarray
+    dof0: np.ndarray
+    per_car: int
+    compliance: np.ndarray
+
+
+class Wheels3D(NamedTuple):
+    """Wheels and wheelsets for the kernel (wheel 2k: left, 2k + 1: right of wheelset k).
+
+    Attributes
+    ----------
+    side, b0, r0, kappa, static_load, delta0, hertz_g : ndarray, shape (n_w,)
+        ±1, contact half-span (m), rolling radius (m), contact-constraint curvature κ (1/m), static
+        load P (N), static Hertz compression (m), Hertz constant G.
+    creep : ndarray, shape (n_w, 4)
+        Kalker f11, f22, f23, f33 at the static load.
+    tan_angle, conicity, friction : float
+    saturate : bool
+    ws_dof : ndarray of int, shape (n_ws, 5)
+        Vehicle DOFs (x, y, z, rx, rz) of each wheelset; ``ws_car`` its car; ``ws_x0`` its x at t = 0.
+    irr_z, irr_y : ndarray, shape (n_steps + 1, n_w)
+        Irregularity of each wheel's rail (height, lateral position), tapered, m.
+    rate_z, rate_y : ndarray, shape (n_steps + 1, n_w) (energy) or (1, n_w)
+        Their rates at the moving contact.
+    band : int
+        |i − k| of wheelsets beyond which they do not interact within a step.
+    """
+
+    side: np.ndarray
+    b0: np.ndarray
+    r0: np.ndarray
+    kappa: np.ndarray
+    static_load: np.ndarray
+    delta0: np.ndarray
+    hertz_g: np.ndarray
+    creep: np.ndarray
+    tan_angle: float
+    conicity: float
+    friction: float
+    saturate: bool
+    ws_dof: np.ndarray
+    ws_car: np.ndarray
+    ws_x0: np.ndarray
+    irr_z: np.ndarray
+    irr_y: np.ndarray
+    rate_z: np.ndarray
+    rate_y: np.ndarray
+    band: int
+
+
+class _Work3D(NamedTuple):
+    """Work arrays of one chunk of steps (shapes in :func:`_allocate_3d`)."""
+
+    up: np.ndarray
+    vp: np.ndarray
+    rhs: np.ndarray
+    y: np.ndarray
+    uvp: np.ndarray
+    vvp: np.ndarray
+    rhs_v: np.ndarray
+    av_new: np.ndarray
+    work_t: np.ndarray
+    work_v: np.ndarray
+    counter: np.ndarray
+    z: np.ndarray  # (n_ws, 4, window) L̃⁻¹ b of each rail load vector
+    zd: np.ndarray  # D⁻¹ z
+    zstart: np.ndarray
+    zlen: np.ndarray
+    dofs: np.ndarray  # (n_ws, 4, 6) system-local DOFs of the load vectors
+    wts: np.ndarray  # their weights
+    slp: np.ndarray  # their x-derivatives (energy)
+    rail0: np.ndarray  # (n_ws, 4, 2) predicted rail value and rate per vector
+    infl: np.ndarray  # (n_ws, 2 band + 1, 6) rail influence between wheelsets
+    uws: np.ndarray  # (n_ws, 5) predicted wheelset displacements
+    vws: np.ndarray  # and velocities
+    dq: np.ndarray
+    qg: np.ndarray  # (n_ws, 5) generalised contact forces
+    loads: np.ndarray  # (n_ws, 4) rail loads per system vector
+    dsys: np.ndarray
+    obs: np.ndarray  # (n_w, 5) kinematics o_j
+    fj: np.ndarray  # (n_w, 4, 5) ∂Φ/∂o
+    ftrial: np.ndarray  # Φ(o)
+    res: np.ndarray
+    sens: np.ndarray  # (n_ws, 10, 8) self-block sensitivities do/dF
+    lu: np.ndarray
+    piv: np.ndarray
+    tmp: tuple  # small scratch vectors (_scratch)
+
+
+@njit(cache=True)
+def _scratch():
+    """h, hs (4), lin, dlin (2), rail (6), zi, yi (2), uw, vw (5), rb, f8 (8), unit (2, 4), q5, dq5 (5),
+    dl, ds (4), o10 (10)."""
+    return (np.empty(4), np.empty(4), np.empty(2), np.empty(2), np.zeros(6), np.zeros(2), np.zeros(2), np.zeros(5),
+            np.zeros(5), np.zeros(8), np.zeros(8), np.zeros((2, 4)), np.zeros(5), np.zeros(5), np.zeros(4),
+            np.zeros(4), np.zeros(10))
+
+
+@njit(cache=True)
+def _allocate_3d(track, wheels, nt, nv):
+    nws = wheels.ws_dof.shape[0]
     nw = 2 * nws
-    n_nodes = beam_dof0.shape[1]
-    n_cars = s_inv.shape[0]
-    o0, o1, o2, o3 = offsets[0], offsets[1], offsets[2], offsets[3]
-    c1 = dt * dt * (0.5 - beta)
-    c2 = dt * (1.0 - gamma)
-    bdt2 = beta * dt * dt
-    gdt = gamma * dt
-    oaf = 1.0 - af
-    cu = bdt2 * oaf
-    cv = gdt * oaf
+    win = track.windows.max()
+    wb = wheels.band
+    return _Work3D(np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nv), np.empty(nv), np.empty(nv),
+                   np.empty(nv), np.empty(nt), np.empty(nv), np.zeros(1, dtype=np.int64), np.zeros((nws, 4, win)),
+                   np.zeros((nws, 4, win)), np.zeros((nws, 4), dtype=np.int64), np.zeros((nws, 4), dtype=np.int64),
+                   np.zeros((nws, 4, 6), dtype=np.int64), np.zeros((nws, 4, 6)), np.zeros((nws, 4, 6)),
+                   np.zeros((nws, 4, 2)), np.zeros((nws, 2 * wb + 1, 6)), np.zeros((nws, 5)), np.zeros((nws, 5)),
+                   np.zeros((nws, 5)), np.zeros((nws, 5)), np.zeros((nws, 4)), np.zeros((nws, 4)), np.zeros((nw, 5)),
+                   np.zeros((nw, 4, 5)), np.zeros((nw, 4)), np.zeros(nw * 4), np.zeros((nws, 10, 8)),
+                   np.zeros((nws, 8, 8)), np.zeros((nws, 8), dtype=np.int64), _scratch())
 
-    up = np.empty(nt)
-    vp = np.empty(nt)
-    rhs = np.empty(nt)
-    y = np.empty(nt)
-    uvp = np.empty(nv)
-    vvp = np.empty(nv)
-    rhs_v = np.empty(nv)
-    av_new = np.empty(nv)
-    work_t = np.empty(nt)
-    work_v = np.empty(nv)
-    counter = np.zeros(1, dtype=np.int64)
-    nwmax = max(nwin0, max(nwin1, nwin2))
-    Z = np.zeros((nws, 4, nwmax))
-    ZD = np.zeros((nws, 4, nwmax))
-    zstart = np.zeros((nws, 4), dtype=np.int64)
-    zlen = np.zeros((nws, 4), dtype=np.int64)
-    dofs = np.zeros((nws, 4, 6), dtype=np.int64)
-    wts = np.zeros((nws, 4, 6))
-    slp = np.zeros((nws, 4, 6))
-    h = np.empty(4)
-    hs = np.empty(4)
-    lin = np.empty(2)
-    dlin = np.empty(2)
-    # predicted rail quantities per wheelset and system vector: (value*, rate*) → rail0[k, v, 0|1]
-    rail0 = np.zeros((nws, 4, 2))
-    # influence between wheelsets: G[i, k - i + wb, m], m = Sv_ww, Sl_yy, A_ww, A_wy, A_yw, A_yy
-    G = np.zeros((nws, 2 * wb + 1, 6))
-    uws = np.zeros((nws, 5))
-    vws = np.zeros((nws, 5))
-    dq = np.zeros((nws, 5))
-    qg = np.zeros((nws, 5))
-    loads = np.zeros((nws, 4))  # LSv, LSl, LAw, LAy
-    dsys = np.zeros((nws, 4))
-    obs = np.zeros((nw, 5))
-    rail = np.zeros(6)
-    zi = np.zeros(2)
-    yi = np.zeros(2)
-    uw = np.zeros(5)
-    vw = np.zeros(5)
-    fout = np.zeros(4)
-    fj = np.zeros((nw, 4, 5))
-    ftrial = np.zeros((nw, 4))
-    res = np.zeros(nw * 4)
-    D = np.zeros((nws, 10, 8))
-    lu = np.zeros((nws, 8, 8))
-    piv = np.zeros((nws, 8), dtype=np.int64)
-    rb = np.zeros(8)
-    f8 = np.zeros(8)
-    q5 = np.zeros(5)
-    dq5 = np.zeros(5)
-    dl = np.zeros(4)
-    ds = np.zeros(4)
-    o10 = np.zeros(10)
-    worst = 0
-    no_beam = np.zeros_like(beam_k)
-    no_tors = np.zeros_like(tors_k)
-    no_s1 = np.zeros_like(s1_k)
-    no_s2 = np.zeros_like(s2_k)
-    no_s4 = np.zeros_like(s4_k)
-    nwins = np.array([nwin0, nwin1, nwin2, nwin2])
-    sys_of_vec = np.array([0, 1, 2, 2])
 
-    for n in range(step_begin, step_end):
-        t1 = (n + 1) * dt
-        # 1-2. predictors and right-hand sides
-        if generalised:
-            for k in range(nt):
-                up[k] = ut[k] + dt * vt[k] + c1 * at[k]
-                vp[k] = vt[k] + c2 * at[k]
-                rhs[k] = af * et[k] - am * tMa[k]
-        else:
-            for k in range(nt):
-                up[k] = ut[k] + dt * vt[k] + c1 * at[k]
-                vp[k] = vt[k] + c2 * at[k]
-                rhs[k] = 0.0
-        internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, rail_damped, s1_i, s1_k, s1_c,
-                           s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, up, vp, rhs, -oaf)
-        for k in range(nv):
-            uvp[k] = uv[k] + dt * vv[k] + c1 * av[k]
-            vvp[k] = vv[k] + c2 * av[k]
-            rhs_v[k] = -oaf * q_static[k]
-        _matvec_add(vK_p, vK_i, vK_d, uvp, rhs_v, -oaf)
-        _matvec_add(vC_p, vC_i, vC_d, vvp, rhs_v, -oaf)
-        if generalised:
-            for k in range(nv):
-                rhs_v[k] += af * ev[k] - am * vMa[k]
-        # 3. solves without the contact forces of step n+1
-        forward_any(rows0, rhs[o0:o1], y[o0:o1], counter)
-        forward_any(rows1, rhs[o1:o2], y[o1:o2], counter)
-        forward_any(rows2, rhs[o2:o3], y[o2:o3], counter)
-        for c in range(n_cars):
-            d0 = car_dof0[c]
-            for i in range(per_car):
-                s = 0.0
-                for j in range(per_car):
-                    s += s_inv[c, i, j] * rhs_v[d0 + j]
-                av_new[d0 + i] = s
-        # 4. rail load vectors, truncated substitutions, predicted kinematics
-        for k in range(nws):
-            xk = ws_x0[k] + speed * t1
-            e, xi = _element(xk, x_start, le, n_nodes)
-            _shape(xi, le, h, hs, lin, dlin)
-            _load_vectors(k, e, sv_w, sl_v, a_w, offsets, h, lin, head, dofs, wts)
-            if want_energy:
-                for vec in range(4):
-                    for m in range(4):
-                        slp[k, vec, m] = hs[m]
-                    slp[k, vec, 4] = 0.0
-                    slp[k, vec, 5] = 0.0
-                slp[k, 1, 4] = -head * dlin[0]
-                slp[k, 1, 5] = -head * dlin[1]
-                slp[k, 3, 4] = -head * dlin[0]
-                slp[k, 3, 5] = -head * dlin[1]
-            for vec in range(4):
-                sy = sys_of_vec[vec]
-                start = dofs[k, vec, 0]
-                for m in range(6):
-                    if dofs[k, vec, m] < start:
-                        start = dofs[k, vec, m]
-                zstart[k, vec] = start
-                if sy == 0:
-                    rows, inv, off, size = rows0, inv0, o0, o1 - o0
-                elif sy == 1:
-                    rows, inv, off, size = rows1, inv1, o1, o2 - o1
-                else:
-                    rows, inv, off, size = rows2, inv2, o2, o3 - o2
-                nwin = nwins[vec]
-                m_len = nwin if start + nwin <= size else size - start
-                zlen[k, vec] = m_len
-                forward_window_any(rows, start, dofs[k, vec], wts[k, vec], Z[k, vec, :nwin])
-                zk = Z[k, vec]
-                zdk = ZD[k, vec]
-                for q in range(m_len):
-                    zdk[q] = zk[q] * inv[start + q]
-                yd = _dot(zdk, 0, y, off + start, m_len)
-                rail0[k, vec, 0] = _apply(dofs[k, vec], wts[k, vec], up, off) + bdt2 * yd
-                rail0[k, vec, 1] = _apply(dofs[k, vec], wts[k, vec], vp, off) + gdt * yd
+@njit(cache=True)
+def _system(track, vec):
+    """(rows, inv_d, offset, size) of the system that rail load vector ``vec`` acts in."""
+    o = track.offsets
+    if vec == 0:
+        return track.rows0, track.inv0, o[0], o[1] - o[0]
+    if vec == 1:
+        return track.rows1, track.inv1, o[1], o[2] - o[1]
+    return track.rows2, track.inv2, o[2], o[3] - o[2]
+
+
+@njit(cache=True)
+def _predict_3d(scheme, track, vehicle, cars, state, w):
+    """Predictors, right-hand sides and the solves without the new contact forces (steps 1–3)."""
+    t = track
+    predict_track(scheme, state, w.up, w.vp, w.rhs)
+    internal_forces_3d(t.beam_dof0, t.beam_k, t.beam_c, t.tors_dof, t.tors_k, t.tors_c, t.rail_damped, t.s1_i, t.s1_k,
+                       t.s1_c, t.s2_a, t.s2_b, t.s2_ca, t.s2_cb, t.s2_k, t.s2_c, t.s4_i, t.s4_coef, t.s4_k, t.s4_c,
+                       w.up, w.vp, w.rhs, -scheme.oaf)
+    predict_vehicle(scheme, vehicle, state, w.uvp, w.vvp, w.rhs_v)
+    o0, o1, o2, o3 = t.offsets[0], t.offsets[1], t.offsets[2], t.offsets[3]
+    forward_any(t.rows0, w.rhs[o0:o1], w.y[o0:o1], w.counter)
+    forward_any(t.rows1, w.rhs[o1:o2], w.y[o1:o2], w.counter)
+    forward_any(t.rows2, w.rhs[o2:o3], w.y[o2:o3], w.counter)
+    m = cars.per_car
+    for c in range(cars.dof0.shape[0]):
+        d0 = cars.dof0[c]
+        for i in range(m):
+            s = 0.0
+            for j in range(m):
+                s += cars.inverse[c, i, j] * w.rhs_v[d0 + j]
+            w.av_new[d0 + i] = s
+
+
+@njit(cache=True)
+def _rail_slopes(k, hs, dlin, head, slp):
+    """x-derivatives of wheelset k's four load vectors (energy only)."""
+    for vec in range(4):
+        for m in range(4):
+            slp[k, vec, m] = hs[m]
+        slp[k, vec, 4] = 0.0
+        slp[k, vec, 5] = 0.0
+    slp[k, 1, 4] = -head * dlin[0]
+    slp[k, 1, 5] = -head * dlin[1]
+    slp[k, 3, 4] = -head * dlin[0]
+    slp[k, 3, 5] = -head * dlin[1]
+
+
+@njit(cache=True)
+def _rail_windows(n, scheme, speed, energy, track, wheels, w):
+    """Each wheelset's rail load vectors, their truncated substitutions and the predicted rail (step 4)."""
+    h, hs, lin, dlin = w.tmp[0], w.tmp[1], w.tmp[2], w.tmp[3]
+    t1 = (n + 1) * scheme.dt
+    n_nodes = track.beam_dof0.shape[1]
+    for k in range(wheels.ws_dof.shape[0]):
+        e, xi = rail_element(wheels.ws_x0[k] + speed * t1, track.x_start, track.element_length, n_nodes)
+        _shape(xi, track.element_length, h, hs, lin, dlin)
+        _load_vectors(k, e, track.sv_w, track.sl_v, track.a_w, track.offsets, h, lin, track.head, w.dofs, w.wts)
+        if energy:
+            _rail_slopes(k, hs, dlin, track.head, w.slp)
+        for vec in range(4):
+            rows, inv, off, size = _system(track, vec)
+            start = w.dofs[k, vec, 0]
+            for m in range(6):
+                if w.dofs[k, vec, m] < start:
+                    start = w.dofs[k, vec, m]
+            w.zstart[k, vec] = start
+            m_len, yd = window_response(rows, inv, start, w.dofs[k, vec], w.wts[k, vec], track.windows[vec], size,
+                                        w.z[k, vec], w.zd[k, vec], w.y, off)
+            w.zlen[k, vec] = m_len
+            w.rail0[k, vec, 0] = _apply(w.dofs[k, vec], w.wts[k, vec], w.up, off) + scheme.bdt2 * yd
+            w.rail0[k, vec, 1] = _apply(w.dofs[k, vec], w.wts[k, vec], w.vp, off) + scheme.gdt * yd
+        for m in range(5):
+            d = wheels.ws_dof[k, m]
+            w.uws[k, m] = w.uvp[d] + scheme.bdt2 * w.av_new[d]
+            w.vws[k, m] = w.vvp[d] + scheme.gdt * w.av_new[d]
+
+
+@njit(cache=True)
+def _influence(wheels, w):
+    """Influence of the wheelsets' rail loads on each other, bᵢᵀS⁻¹bₖ in each system (symmetric)."""
+    nws = wheels.ws_dof.shape[0]
+    wb = wheels.band
+    z, zd, zs, zl = w.z, w.zd, w.zstart, w.zlen
+    for i in range(nws):
+        hi = i + wb if i + wb < nws - 1 else nws - 1
+        for k in range(i, hi + 1):
+            g = w.infl[i, k - i + wb]
+            g[0] = window_dot(z[i, 0], zs[i, 0], zl[i, 0], zd[k, 0], zs[k, 0], zl[k, 0])
+            g[1] = window_dot(z[i, 1], zs[i, 1], zl[i, 1], zd[k, 1], zs[k, 1], zl[k, 1])
+            g[2] = window_dot(z[i, 2], zs[i, 2], zl[i, 2], zd[k, 2], zs[k, 2], zl[k, 2])
+            g[3] = window_dot(z[i, 2], zs[i, 2], zl[i, 2], zd[k, 3], zs[k, 3], zl[k, 3])
+            g[4] = window_dot(z[i, 3], zs[i, 3], zl[i, 3], zd[k, 2], zs[k, 2], zl[k, 2])
+            g[5] = window_dot(z[i, 3], zs[i, 3], zl[i, 3], zd[k, 3], zs[k, 3], zl[k, 3])
+            # the (k, i) entry swaps the A cross terms
+            mirror = w.infl[k, i - k + wb]
+            mirror[0] = g[0]
+            mirror[1] = g[1]
+            mirror[2] = g[2]
+            mirror[3] = g[4]
+            mirror[4] = g[3]
+            mirror[5] = g[5]
+
+
+@njit(cache=True)
+def _system_loads(vl, vr, hl, hr, out):
+    """Loads on the symmetric/antisymmetric systems from the vertical (V = −N) and lateral loads of two wheels."""
+    out[0] = SQRT_HALF * (vl + vr)
+    out[1] = SQRT_HALF * (hl - hr)
+    out[2] = SQRT_HALF * (vl - vr)
+    out[3] = SQRT_HALF * (hl + hr)
+
+
+@njit(cache=True)
+def _wheelset_forces(wheels, force, k, q):
+    """Generalised forces on wheelset k's (x, y, z, rx, rz) of its two wheels' F (q zeroed first)."""
+    for m in range(5):
+        q[m] = 0.0
+    for w in range(2):
+        j = 2 * k + w
+        _generalised(wheels.side[j], wheels.b0[j], wheels.r0[j], force[j], q)
+
+
+@njit(cache=True)
+def _rail_of_wheels(side, sv_u, sl_u, sl_r, aw_u, ay_u, ay_v, rail):
+    """(w, y, ẏ) of a wheel's rail and of its partner's from the system quantities."""
+    rail[0] = SQRT_HALF * (sv_u + side * aw_u)
+    rail[1] = SQRT_HALF * (side * sl_u + ay_u)
+    rail[2] = SQRT_HALF * (side * sl_r + ay_v)
+    rail[3] = SQRT_HALF * (sv_u - side * aw_u)
+    rail[4] = SQRT_HALF * (-side * sl_u + ay_u)
+    rail[5] = SQRT_HALF * (-side * sl_r + ay_v)
+
+
+@njit(cache=True)
+def _self_sensitivity(scheme, speed, wheels, cars, w):
+    """do/dF (10 × 8) of each wheelset from its own forces, through its car and its rail."""
+    cu = scheme.bdt2 * scheme.oaf
+    cv = scheme.gdt * scheme.oaf
+    wb = wheels.band
+    rail, zero2, uw, vw = w.tmp[4], w.tmp[5], w.tmp[7], w.tmp[8]
+    f8, unit, q5, dq5, dl, ds, o10 = w.tmp[10], w.tmp[11], w.tmp[12], w.tmp[13], w.tmp[14], w.tmp[15], w.tmp[16]
+    zero2[0] = 0.0
+    zero2[1] = 0.0
+    for k in range(wheels.ws_dof.shape[0]):
+        local = k - (k // 4) * 4
+        for col in range(8):
+            for m in range(8):
+                f8[m] = 0.0
+            f8[col] = 1.0
+            for m in range(8):
+                unit[m // 4, m % 4] = f8[m]
             for m in range(5):
-                d = ws_dof[k, m]
-                uws[k, m] = uvp[d] + bdt2 * av_new[d]
-                vws[k, m] = vvp[d] + gdt * av_new[d]
-        # influence of the wheelsets' rail loads on each other (both windows in the same system)
-        for i in range(nws):
-            hi = i + wb if i + wb < nws - 1 else nws - 1
-            for k in range(i, hi + 1):
-                col = k - i + wb
-                g = G[i, col]
-                g[0] = _window_dot(Z[i, 0], zstart[i, 0], zlen[i, 0], ZD[k, 0], zstart[k, 0], zlen[k, 0])
-                g[1] = _window_dot(Z[i, 1], zstart[i, 1], zlen[i, 1], ZD[k, 1], zstart[k, 1], zlen[k, 1])
-                g[2] = _window_dot(Z[i, 2], zstart[i, 2], zlen[i, 2], ZD[k, 2], zstart[k, 2], zlen[k, 2])
-                g[3] = _window_dot(Z[i, 2], zstart[i, 2], zlen[i, 2], ZD[k, 3], zstart[k, 3], zlen[k, 3])
-                g[4] = _window_dot(Z[i, 3], zstart[i, 3], zlen[i, 3], ZD[k, 2], zstart[k, 2], zlen[k, 2])
-                g[5] = _window_dot(Z[i, 3], zstart[i, 3], zlen[i, 3], ZD[k, 3], zstart[k, 3], zlen[k, 3])
-                # bᵢᵀS⁻¹bₖ is symmetric: the (k, i) entry swaps the A cross terms
-                mirror = G[k, i - k + wb]
-                mirror[0] = g[0]
-                mirror[1] = g[1]
-                mirror[2] = g[2]
-                mirror[3] = g[4]
-                mirror[4] = g[3]
-                mirror[5] = g[5]
-        # self-block sensitivities D_k = d o / d F (10 × 8) from the wheelset's own forces
-        for k in range(nws):
-            c = ws_car[k]
-            local = k - (k // 4) * 4
-            for col in range(8):
-                for m in range(8):
-                    f8[m] = 0.0
-                f8[col] = 1.0
+                q5[m] = 0.0
+            for side_w in range(2):
+                j = 2 * k + side_w
+                _generalised(wheels.side[j], wheels.b0[j], wheels.r0[j], unit[side_w], q5)
+            for m in range(5):
+                s = 0.0
+                for p in range(5):
+                    s += cars.compliance[k, local, m, p] * q5[p]
+                dq5[m] = s
+            _system_loads(-f8[0], -f8[4], f8[2], f8[6], dl)
+            g = w.infl[k, wb]
+            ds[0] = g[0] * dl[0]
+            ds[1] = g[1] * dl[1]
+            ds[2] = g[2] * dl[2] + g[3] * dl[3]
+            ds[3] = g[4] * dl[2] + g[5] * dl[3]
+            for side_w in range(2):
+                j = 2 * k + side_w
                 for m in range(5):
-                    q5[m] = 0.0
-                for w in range(2):
-                    j = 2 * k + w
-                    fout[0] = f8[4 * w]
-                    fout[1] = f8[4 * w + 1]
-                    fout[2] = f8[4 * w + 2]
-                    fout[3] = f8[4 * w + 3]
-                    _generalised(wp[j, 0], wp[j, 1], wp[j, 2], fout, q5)
-                for m in range(5):
-                    s = 0.0
+                    uw[m] = cu * dq5[m]
+                    vw[m] = cv * dq5[m]
+                _rail_of_wheels(wheels.side[j], cu * ds[0], cu * ds[1], cv * ds[1], cu * ds[2], cu * ds[3],
+                                cv * ds[3], rail)
+                _observe(j, wheels.side[j], wheels.b0[j], wheels.r0[j], wheels.kappa[j], wheels.tan_angle,
+                         wheels.conicity, speed, zero2, zero2, uw, vw, rail, o10[5 * side_w:5 * side_w + 5])
+            for m in range(10):  # the constant δ₀ is not part of the linear response
+                w.sens[k, m, col] = o10[m]
+
+
+@njit(cache=True)
+def _responses(cars, wheels, force, w):
+    """The wheelsets' and the rails' linear response to the forces F: dq (vehicle), dsys (rail systems)."""
+    nws = wheels.ws_dof.shape[0]
+    wb = wheels.band
+    for k in range(nws):
+        _wheelset_forces(wheels, force, k, w.qg[k])
+        _system_loads(-force[2 * k, 0], -force[2 * k + 1, 0], force[2 * k, 2], force[2 * k + 1, 2], w.loads[k])
+    for i in range(nws):
+        c = wheels.ws_car[i]
+        base = (i // 4) * 4
+        for m in range(5):
+            s = 0.0
+            for kk in range(4):
+                k = base + kk
+                if k < nws and wheels.ws_car[k] == c:
                     for p in range(5):
-                        s += wv[k, local, m, p] * q5[p]
-                    dq5[m] = s
-                # rail: loads of this wheelset only (V = −N; H)
-                vl, vr = -f8[0], -f8[4]
-                hl, hr = f8[2], f8[6]
-                dl[0] = SQRT_HALF * (vl + vr)
-                dl[1] = SQRT_HALF * (hl - hr)
-                dl[2] = SQRT_HALF * (vl - vr)
-                dl[3] = SQRT_HALF * (hl + hr)
-                g = G[k, wb]
-                ds[0] = g[0] * dl[0]
-                ds[1] = g[1] * dl[1]
-                ds[2] = g[2] * dl[2] + g[3] * dl[3]
-                ds[3] = g[4] * dl[2] + g[5] * dl[3]
-                for w in range(2):
-                    j = 2 * k + w
-                    side = wp[j, 0]
-                    for m in range(5):
-                        uw[m] = cu * dq5[m]
-                        vw[m] = cv * dq5[m]
-                    rail[0] = cu * SQRT_HALF * (ds[0] + side * ds[2])
-                    rail[1] = cu * SQRT_HALF * (side * ds[1] + ds[3])
-                    rail[2] = cv * SQRT_HALF * (side * ds[1] + ds[3])
-                    rail[3] = cu * SQRT_HALF * (ds[0] - side * ds[2])
-                    rail[4] = cu * SQRT_HALF * (-side * ds[1] + ds[3])
-                    rail[5] = cv * SQRT_HALF * (-side * ds[1] + ds[3])
-                    zi[0] = 0.0
-                    zi[1] = 0.0
-                    yi[0] = 0.0
-                    yi[1] = 0.0
-                    _observe(j, side, wp[j, 1], wp[j, 2], wp[j, 3], wp[j, 4], wp[j, 5], speed, zi, yi, uw, vw,
-                             rail, o10[5 * w:5 * w + 5])
-                for m in range(10):
-                    D[k, m, col] = o10[m]
-                # the constant δ₀ is not part of the linear response
-        # 5. Newton on the contact forces
-        converged = False
-        it = 0
-        refresh = True
-        previous_step = np.inf
-        while it < max_iter:
-            it += 1
-            # generalised forces per wheelset and rail loads per wheelset
-            for k in range(nws):
-                for m in range(5):
-                    qg[k, m] = 0.0
-                for w in range(2):
-                    j = 2 * k + w
-                    fout[0] = force[j, 0]
-                    fout[1] = force[j, 1]
-                    fout[2] = force[j, 2]
-                    fout[3] = force[j, 3]
-                    _generalised(wp[j, 0], wp[j, 1], wp[j, 2], fout, qg[k])
-                vl, vr = -force[2 * k, 0], -force[2 * k + 1, 0]
-                hl, hr = force[2 * k, 2], force[2 * k + 1, 2]
-                loads[k, 0] = SQRT_HALF * (vl + vr)
-                loads[k, 1] = SQRT_HALF * (hl - hr)
-                loads[k, 2] = SQRT_HALF * (vl - vr)
-                loads[k, 3] = SQRT_HALF * (hl + hr)
-            for i in range(nws):
-                c = ws_car[i]
-                base = (i // 4) * 4
-                for m in range(5):
-                    s = 0.0
-                    for kk in range(4):
-                        k = base + kk
-                        if k < nws and ws_car[k] == c:
-                            for p in range(5):
-                                s += wv[i, kk, m, p] * qg[k, p]
-                    dq[i, m] = s
-                hi = i + wb if i + wb < nws - 1 else nws - 1
-                lo = i - wb if i - wb > 0 else 0
-                s0 = 0.0
-                s1 = 0.0
-                s2 = 0.0
-                s3 = 0.0
-                for k in range(lo, hi + 1):
-                    g = G[i, k - i + wb]
-                    s0 += g[0] * loads[k, 0]
-                    s1 += g[1] * loads[k, 1]
-                    s2 += g[2] * loads[k, 2] + g[3] * loads[k, 3]
-                    s3 += g[4] * loads[k, 2] + g[5] * loads[k, 3]
-                dsys[i, 0] = s0
-                dsys[i, 1] = s1
-                dsys[i, 2] = s2
-                dsys[i, 3] = s3
-            step_max = 0.0
-            for k in range(nws):
-                for m in range(5):
-                    uw[m] = uws[k, m] + cu * dq[k, m]
-                    vw[m] = vws[k, m] + cv * dq[k, m]
-                sv_u = rail0[k, 0, 0] + cu * dsys[k, 0]
-                sl_u = rail0[k, 1, 0] + cu * dsys[k, 1]
-                sl_r = rail0[k, 1, 1] + cv * dsys[k, 1]
-                aw_u = rail0[k, 2, 0] + cu * dsys[k, 2]
-                ay_u = rail0[k, 3, 0] + cu * dsys[k, 3]
-                ay_v = rail0[k, 3, 1] + cv * dsys[k, 3]
-                for w in range(2):
-                    j = 2 * k + w
-                    jp = 2 * k + 1 - w
-                    side = wp[j, 0]
-                    rail[0] = SQRT_HALF * (sv_u + side * aw_u)
-                    rail[1] = SQRT_HALF * (side * sl_u + ay_u)
-                    rail[2] = SQRT_HALF * (side * sl_r + ay_v)
-                    rail[3] = SQRT_HALF * (sv_u - side * aw_u)
-                    rail[4] = SQRT_HALF * (-side * sl_u + ay_u)
-                    rail[5] = SQRT_HALF * (-side * sl_r + ay_v)
-                    zi[0] = irr_z[n + 1, j]
-                    zi[1] = irr_z[n + 1, jp]
-                    yi[0] = irr_y[n + 1, j]
-                    yi[1] = irr_y[n + 1, jp]
-                    _observe(j, side, wp[j, 1], wp[j, 2], wp[j, 3], wp[j, 4], wp[j, 5], speed, zi, yi, uw, vw, rail,
-                             obs[j])
-                    obs[j, 0] += wp[j, 7]
-                    if not np.isfinite(obs[j, 0]) or not np.isfinite(obs[j, 1]):
-                        stats[2] = n + 1
-                        stats[3] = j
-                        return NON_FINITE
-                    wheel_forces(obs[j], side * wp[j, 4], wp[j, 3], wp[j, 8], wp[j, 7], wp[j, 9:13], mu, saturate,
-                                 ftrial[j], fj[j])
-                    for m in range(4):
-                        res[4 * j + m] = force[j, m] - ftrial[j, m]
-            # per wheelset: J = I − Φ'·D (8 × 8), factorised at the first iteration and again only
-            # when the iteration slows down (simplified Newton: Φ' hardly changes within a step)
-            for k in range(nws):
-                if refresh:
-                    jb = lu[k]
-                    for a in range(8):
-                        w = a // 4
-                        j = 2 * k + w
-                        ra = a - 4 * w
-                        for b in range(8):
-                            s = 0.0
-                            for m in range(5):
-                                s += fj[j, ra, m] * D[k, 5 * w + m, b]
-                            jb[a, b] = -s
-                        jb[a, a] += 1.0
-                    _lu_factor(jb, piv[k], 8)
-                for a in range(8):
-                    w = a // 4
-                    rb[a] = -res[4 * (2 * k + w) + a - 4 * w]
-                _lu_solve(lu[k], piv[k], rb, 8)
-                for a in range(8):
-                    w = a // 4
-                    j = 2 * k + w
-                    ra = a - 4 * w
-                    force[j, ra] += rb[a]
-                    rel = abs(rb[a]) / wp[j, 6]
-                    if rel > step_max or not np.isfinite(rel):
-                        step_max = rel
-                        worst = j
-            if not np.isfinite(step_max):
-                stats[2] = n + 1
-                stats[3] = worst
-                return NON_FINITE
-            if step_max <= tol:
-                converged = True
-                break
-            refresh = step_max > 1e-3 * previous_step
-            previous_step = step_max
-        stats[0] += it
-        if it > stats[1]:
-            stats[1] = it
-        if not converged:
-            stats[2] = n + 1
-            stats[3] = worst
-            return NO_CONTACT_CONVERGENCE
-        for j in range(nw):
-            if force[j, 0] > force_factor * wp[j, 6]:
+                        s += cars.compliance[i, kk, m, p] * w.qg[k, p]
+            w.dq[i, m] = s
+        hi = i + wb if i + wb < nws - 1 else nws - 1
+        lo = i - wb if i - wb > 0 else 0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        for k in range(lo, hi + 1):
+            g = w.infl[i, k - i + wb]
+            s0 += g[0] * w.loads[k, 0]
+            s1 += g[1] * w.loads[k, 1]
+            s2 += g[2] * w.loads[k, 2] + g[3] * w.loads[k, 3]
+            s3 += g[4] * w.loads[k, 2] + g[5] * w.loads[k, 3]
+        w.dsys[i, 0] = s0
+        w.dsys[i, 1] = s1
+        w.dsys[i, 2] = s2
+        w.dsys[i, 3] = s3
+
+
+@njit(cache=True)
+def _contact_residual(n, scheme, speed, cars, wheels, force, w, stats):
+    """o(F) of every wheel with the complete influence, Φ(o), Φ′(o) and the residual F − Φ(o)."""
+    cu = scheme.bdt2 * scheme.oaf
+    cv = scheme.gdt * scheme.oaf
+    rail, zi, yi, uw, vw = w.tmp[4], w.tmp[5], w.tmp[6], w.tmp[7], w.tmp[8]
+    _responses(cars, wheels, force, w)
+    for k in range(wheels.ws_dof.shape[0]):
+        for m in range(5):
+            uw[m] = w.uws[k, m] + cu * w.dq[k, m]
+            vw[m] = w.vws[k, m] + cv * w.dq[k, m]
+        r0 = w.rail0[k]
+        d = w.dsys[k]
+        for side_w in range(2):
+            j = 2 * k + side_w
+            jp = 2 * k + 1 - side_w
+            side = wheels.side[j]
+            _rail_of_wheels(side, r0[0, 0] + cu * d[0], r0[1, 0] + cu * d[1], r0[1, 1] + cv * d[1],
+                            r0[2, 0] + cu * d[2], r0[3, 0] + cu * d[3], r0[3, 1] + cv * d[3], rail)
+            zi[0] = wheels.irr_z[n + 1, j]
+            zi[1] = wheels.irr_z[n + 1, jp]
+            yi[0] = wheels.irr_y[n + 1, j]
+            yi[1] = wheels.irr_y[n + 1, jp]
+            _observe(j, side, wheels.b0[j], wheels.r0[j], wheels.kappa[j], wheels.tan_angle, wheels.conicity, speed,
+                     zi, yi, uw, vw, rail, w.obs[j])
+            w.obs[j, 0] += wheels.delta0[j]
+            if not np.isfinite(w.obs[j, 0]) or not np.isfinite(w.obs[j, 1]):
                 stats[2] = n + 1
                 stats[3] = j
-                return RUNAWAY_CONTACT
-        # 6. corrected solves and updates
-        for k in range(nws):
-            vl, vr = -force[2 * k, 0], -force[2 * k + 1, 0]
-            hl, hr = force[2 * k, 2], force[2 * k + 1, 2]
-            loads[k, 0] = SQRT_HALF * (vl + vr)
-            loads[k, 1] = SQRT_HALF * (hl - hr)
-            loads[k, 2] = SQRT_HALF * (vl - vr)
-            loads[k, 3] = SQRT_HALF * (hl + hr)
-            for vec in range(4):
-                fl = oaf * loads[k, vec]
-                if fl != 0.0:
-                    sy = sys_of_vec[vec]
-                    off = o0 if sy == 0 else (o1 if sy == 1 else o2)
-                    start = zstart[k, vec]
-                    zk = Z[k, vec]
-                    for q in range(zlen[k, vec]):
-                        y[off + start + q] += fl * zk[q]
-        backward_rows_any(rows0, inv0, y[o0:o1], at[o0:o1], counter)
-        backward_rows_any(rows1, inv1, y[o1:o2], at[o1:o2], counter)
-        backward_rows_any(rows2, inv2, y[o2:o3], at[o2:o3], counter)
-        for k in range(nws):
-            for m in range(5):
-                qg[k, m] = 0.0
-            for w in range(2):
-                j = 2 * k + w
-                fout[0] = force[j, 0]
-                fout[1] = force[j, 1]
-                fout[2] = force[j, 2]
-                fout[3] = force[j, 3]
-                _generalised(wp[j, 0], wp[j, 1], wp[j, 2], fout, qg[k])
-            c = ws_car[k]
-            d0 = car_dof0[c]
-            for m in range(5):
-                fq = oaf * qg[k, m]
-                if fq != 0.0:
-                    col = ws_dof[k, m] - d0
-                    for i in range(per_car):
-                        av_new[d0 + i] += s_inv[c, i, col] * fq
-        for k in range(nt):
-            ut[k] = up[k] + bdt2 * at[k]
-            vt[k] = vp[k] + gdt * at[k]
-        for k in range(nv):
-            uv[k] = uvp[k] + bdt2 * av_new[k]
-            vv[k] = vvp[k] + gdt * av_new[k]
-        if generalised:
-            mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, at, work_t)
-            for k in range(nt):
-                et[k] = ((1.0 - am) * work_t[k] + am * tMa[k] - af * et[k]) / oaf
-                tMa[k] = work_t[k]
-            for k in range(nv):
-                work_v[k] = 0.0
-            _matvec_add(vM_p, vM_i, vM_d, av_new, work_v, 1.0)
-            for k in range(nv):
-                ev[k] = ((1.0 - am) * work_v[k] + am * vMa[k] - af * ev[k]) / oaf
-                vMa[k] = work_v[k]
-        for k in range(nv):
-            av[k] = av_new[k]
-        if (n + 1) % 64 == 0:
-            for k in range(nt):
-                if not abs(ut[k]) < MAX_DISPLACEMENT:
-                    stats[2] = n + 1
-                    stats[3] = nw + k
-                    return NON_FINITE if not np.isfinite(ut[k]) else RUNAWAY_DISPLACEMENT
-            for k in range(nv):
-                if not abs(uv[k]) < MAX_DISPLACEMENT:
-                    stats[2] = n + 1
-                    stats[3] = nw + nt + k
-                    return NON_FINITE if not np.isfinite(uv[k]) else RUNAWAY_DISPLACEMENT
-        if want_energy:
-            for k in range(nt):
-                work_t[k] = 0.0
-            internal_forces_3d(beam_dof0, no_beam, beam_c, tors_dof, no_tors, tors_c, rail_damped, s1_i, no_s1, s1_c,
-                               s2_a, s2_b, s2_ca, s2_cb, no_s2, s2_c, s4_i, s4_coef, no_s4, s4_c, vt, vt, work_t, 1.0)
-            dis = 0.0
-            for k in range(nt):
-                dis += vt[k] * work_t[k]
-            dis += _quadratic(vC_p, vC_i, vC_d, vv)
-            power = 0.0
-            creep_power = 0.0
-            for k in range(nws):
-                for vec in range(4):
-                    sy = sys_of_vec[vec]
-                    off = o0 if sy == 0 else (o1 if sy == 1 else o2)
-                    ds[vec] = _apply(dofs[k, vec], slp[k, vec], ut, off)  # d/dx of the rail quantities
-                    dl[vec] = _apply(dofs[k, vec], wts[k, vec], vt, off)  # their rates at the material point
-                for w in range(2):
-                    j = 2 * k + w
-                    side = wp[j, 0]
-                    b0 = wp[j, 1]
-                    r0 = wp[j, 2]
-                    kap = wp[j, 3]
-                    w_slope = SQRT_HALF * (ds[0] + side * ds[2])
-                    y_slope = SQRT_HALF * (side * ds[1] + ds[3])
-                    y_rate = SQRT_HALF * (side * dl[1] + dl[3])
-                    dy = obs[j, 1]
-                    lever = side * wp[j, 4] + kap * dy
-                    ddelta = speed * w_slope + rate_z[n + 1 if rate_z.shape[0] > 1 else 0, j] \
-                        - lever * (speed * y_slope + rate_y[n + 1 if rate_y.shape[0] > 1 else 0, j])
-                    nn = force[j, 0]
-                    fy = nn * lever - force[j, 2]
-                    dofk = ws_dof[k]
-                    lv = vv[dofk[0]] - side * b0 * vv[dofk[4]]
-                    ywc_rate = vv[dofk[1]] + r0 * vv[dofk[3]]
-                    creep = force[j, 1] * lv + fy * (ywc_rate - y_rate) + force[j, 3] * vv[dofk[4]]
-                    power += nn * ddelta + creep
-                    creep_power += creep
-            energy_state[0] += 0.5 * dt * (energy_state[2] + dis)
-            energy_state[1] += 0.5 * dt * (energy_state[3] + power)
-            energy_state[4] += 0.5 * dt * (energy_state[5] + creep_power)
-            energy_state[2] = dis
-            energy_state[3] = power
-            energy_state[5] = creep_power
-        if (n + 1) % dec == 0:
-            row = (n + 1) // dec
-            record(row, rec_kind, rec_dofs, rec_w, ut, vt, at, uv, vv, av, out_u, out_v, out_a)
-            for j in range(nw):
-                out_f[row, j, 0] = force[j, 0]
-                out_f[row, j, 1] = wp[j, 0] * force[j, 2]
-            if want_energy:
-                mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, vt, work_t)
-                kin = 0.0
-                for k in range(nt):
-                    kin += vt[k] * work_t[k]
-                energy[row, 0] = 0.5 * (kin + _quadratic(vM_p, vM_i, vM_d, vv))
-                for k in range(nt):
-                    work_t[k] = 0.0
-                internal_forces_3d(beam_dof0, beam_k, no_beam, tors_dof, tors_k, no_tors, False, s1_i, s1_k, no_s1,
-                                   s2_a, s2_b, s2_ca, s2_cb, s2_k, no_s2, s4_i, s4_coef, s4_k, no_s4, ut, ut, work_t,
-                                   1.0)
-                pot = 0.0
-                for k in range(nt):
-                    pot += ut[k] * work_t[k]
-                energy[row, 1] = 0.5 * (pot + _quadratic(vK_p, vK_i, vK_d, uv))
-                eh = 0.0
-                for j in range(nw):
-                    dlt = obs[j, 0] + 0.5 * wp[j, 3] * obs[j, 1] * obs[j, 1]
-                    if dlt > 0.0:
-                        eh += 0.4 * dlt * dlt * np.sqrt(dlt) / wp[j, 8] ** 1.5
-                energy[row, 2] = eh
-                # the vehicle is loaded by Q(F) − Q_static: the constant −Q_static (gravity and the
-                # suspension preloads of the rigid-track equilibrium) has the potential Q_static·u
-                wg = 0.0
-                pre = 0.0
-                for k in range(nv):
-                    wg += gravity_v[k] * uv[k]
-                    pre += (q_static[k] + gravity_v[k]) * uv[k]
-                energy[row, 1] += pre
-                energy[row, 4] = wg
-                energy[row, 3] = energy_state[0]
-                energy[row, 5] = energy_state[1]
-                energy[row, 6] = energy_state[4]
-    stats[4] += counter[0]
+                return NON_FINITE
+            wheel_forces(w.obs[j], side * wheels.tan_angle, wheels.kappa[j], wheels.hertz_g[j], wheels.delta0[j],
+                         wheels.creep[j], wheels.friction, wheels.saturate, w.ftrial[j], w.fj[j])
+            for m in range(4):
+                w.res[4 * j + m] = force[j, m] - w.ftrial[j, m]
     return OK
+
+
+@njit(cache=True)
+def _block_update(refresh, wheels, force, w):
+    """One Newton update per wheelset with J = I − Φ′·D on its own 8 unknowns.
+
+    J is factorised when ``refresh`` (the first iteration, or when the iteration slows down:
+    simplified Newton, Φ′ hardly changes within a step). Returns the largest |ΔF|/P and its wheel.
+    """
+    rb = w.tmp[9]
+    step_max = 0.0
+    worst = 0
+    for k in range(wheels.ws_dof.shape[0]):
+        if refresh:
+            jb = w.lu[k]
+            for a in range(8):
+                side_w = a // 4
+                j = 2 * k + side_w
+                ra = a - 4 * side_w
+                for b in range(8):
+                    s = 0.0
+                    for m in range(5):
+                        s += w.fj[j, ra, m] * w.sens[k, 5 * side_w + m, b]
+                    jb[a, b] = -s
+                jb[a, a] += 1.0
+            _lu_factor(jb, w.piv[k], 8)
+        for a in range(8):
+            side_w = a // 4
+            rb[a] = -w.res[4 * (2 * k + side_w) + a - 4 * side_w]
+        _lu_solve(w.lu[k], w.piv[k], rb, 8)
+        for a in range(8):
+            side_w = a // 4
+            j = 2 * k + side_w
+            ra = a - 4 * side_w
+            force[j, ra] += rb[a]
+            step_max, worst = keep_largest(step_max, worst, rb[a], wheels.static_load[j], j)
+    return step_max, worst
+
+
+@njit(cache=True)
+def _newton_3d(n, scheme, controls, cars, wheels, force, w, stats):
+    """Newton on the contact forces of step n + 1 to ``controls.tolerance``·P (step 5)."""
+    it = 0
+    worst = 0
+    refresh = True
+    previous_step = np.inf
+    while it < controls.max_iterations:
+        it += 1
+        status = _contact_residual(n, scheme, controls.speed, cars, wheels, force, w, stats)
+        if status != OK:
+            return status
+        step_max, worst = _block_update(refresh, wheels, force, w)
+        stop, status = newton_verdict(n + 1, it, step_max, worst, controls, force[:, 0], wheels.static_load, stats)
+        if stop:
+            return status
+        refresh = step_max > 1e-3 * previous_step
+        previous_step = step_max
+    return newton_failed(n + 1, it, worst, stats)
+
+
+@njit(cache=True)
+def _correct_3d(scheme, track, vehicle, cars, wheels, state, w):
+    """The contact forces' part of the solves, the backward substitutions and the updates (step 6)."""
+    oaf = scheme.oaf
+    force = state.force
+    for k in range(wheels.ws_dof.shape[0]):
+        _system_loads(-force[2 * k, 0], -force[2 * k + 1, 0], force[2 * k, 2], force[2 * k + 1, 2], w.loads[k])
+        for vec in range(4):
+            off = _system(track, vec)[2]
+            add_window(w.y, off, w.zstart[k, vec], w.zlen[k, vec], w.z[k, vec], oaf * w.loads[k, vec])
+    o0, o1, o2, o3 = track.offsets[0], track.offsets[1], track.offsets[2], track.offsets[3]
+    backward_rows_any(track.rows0, track.inv0, w.y[o0:o1], state.at[o0:o1], w.counter)
+    backward_rows_any(track.rows1, track.inv1, w.y[o1:o2], state.at[o1:o2], w.counter)
+    backward_rows_any(track.rows2, track.inv2, w.y[o2:o3], state.at[o2:o3], w.counter)
+    for k in range(wheels.ws_dof.shape[0]):
+        _wheelset_forces(wheels, force, k, w.qg[k])
+        c = wheels.ws_car[k]
+        d0 = cars.dof0[c]
+        for m in range(5):
+            fq = oaf * w.qg[k, m]
+            if fq != 0.0:
+                col = wheels.ws_dof[k, m] - d0
+                for i in range(cars.per_car):
+                    w.av_new[d0 + i] += cars.inverse[c, i, col] * fq
+    if scheme.generalised:
+        t = track
+        mass_times_3d(t.beam_dof0, t.beam_m, t.tors_dof, t.tors_m, t.lm_dofs, t.lm_values, state.at, w.work_t)
+    finish_step(scheme, vehicle, state, w.up, w.vp, w.uvp, w.vvp, w.av_new, w.work_t, w.work_v)
+
+
+@njit(cache=True)
+def _energy_rates_3d(scheme, speed, n, track, vehicle, wheels, state, w, out):
+    """Dissipation vᵀCv, the contact power (traction and creep) and the creep power at step n + 1."""
+    t = track
+    nt = state.ut.shape[0]
+    for k in range(nt):
+        w.work_t[k] = 0.0
+    internal_forces_3d(t.beam_dof0, np.zeros_like(t.beam_k), t.beam_c, t.tors_dof, np.zeros_like(t.tors_k), t.tors_c,
+                       t.rail_damped, t.s1_i, np.zeros_like(t.s1_k), t.s1_c, t.s2_a, t.s2_b, t.s2_ca, t.s2_cb,
+                       np.zeros_like(t.s2_k), t.s2_c, t.s4_i, t.s4_coef, np.zeros_like(t.s4_k), t.s4_c, state.vt,
+                       state.vt, w.work_t, 1.0)
+    dis = dot(state.vt, 0, w.work_t, 0, nt) + quadratic(vehicle.c_ptr, vehicle.c_idx, vehicle.c_val, state.vv)
+    ds, dl = w.tmp[15], w.tmp[14]
+    rz = n + 1 if wheels.rate_z.shape[0] > 1 else 0
+    ry = n + 1 if wheels.rate_y.shape[0] > 1 else 0
+    vv, force = state.vv, state.force
+    power = 0.0
+    creep_power = 0.0
+    for k in range(wheels.ws_dof.shape[0]):
+        for vec in range(4):
+            off = _system(track, vec)[2]
+            ds[vec] = _apply(w.dofs[k, vec], w.slp[k, vec], state.ut, off)  # d/dx of the rail quantities
+            dl[vec] = _apply(w.dofs[k, vec], w.wts[k, vec], state.vt, off)  # their rates at the material point
+        dofk = wheels.ws_dof[k]
+        for side_w in range(2):
+            j = 2 * k + side_w
+            side = wheels.side[j]
+            w_slope = SQRT_HALF * (ds[0] + side * ds[2])
+            y_slope = SQRT_HALF * (side * ds[1] + ds[3])
+            y_rate = SQRT_HALF * (side * dl[1] + dl[3])
+            lever = side * wheels.tan_angle + wheels.kappa[j] * w.obs[j, 1]
+            ddelta = speed * w_slope + wheels.rate_z[rz, j] - lever * (speed * y_slope + wheels.rate_y[ry, j])
+            nn = force[j, 0]
+            fy = nn * lever - force[j, 2]
+            lv = vv[dofk[0]] - side * wheels.b0[j] * vv[dofk[4]]
+            ywc_rate = vv[dofk[1]] + wheels.r0[j] * vv[dofk[3]]
+            creep = force[j, 1] * lv + fy * (ywc_rate - y_rate) + force[j, 3] * vv[dofk[4]]
+            power += nn * ddelta + creep
+            creep_power += creep
+    accumulate_energy(out.energy_state, scheme.dt, dis, power, creep_power)
+
+
+@njit(cache=True)
+def _record_energy_3d(row, track, vehicle, wheels, state, w, out):
+    """Kinetic, strain (with the vehicle's preloads) and contact potential into output row ``row``."""
+    t = track
+    nt = state.ut.shape[0]
+    mass_times_3d(t.beam_dof0, t.beam_m, t.tors_dof, t.tors_m, t.lm_dofs, t.lm_values, state.vt, w.work_t)
+    kinetic = 0.5 * dot(state.vt, 0, w.work_t, 0, nt)
+    for k in range(nt):
+        w.work_t[k] = 0.0
+    internal_forces_3d(t.beam_dof0, t.beam_k, np.zeros_like(t.beam_c), t.tors_dof, t.tors_k, np.zeros_like(t.tors_c),
+                       False, t.s1_i, t.s1_k, np.zeros_like(t.s1_c), t.s2_a, t.s2_b, t.s2_ca, t.s2_cb, t.s2_k,
+                       np.zeros_like(t.s2_c), t.s4_i, t.s4_coef, t.s4_k, np.zeros_like(t.s4_c), state.ut, state.ut,
+                       w.work_t, 1.0)
+    strain = 0.5 * dot(state.ut, 0, w.work_t, 0, nt)
+    hertz = 0.0
+    for j in range(w.obs.shape[0]):
+        dlt = w.obs[j, 0] + 0.5 * wheels.kappa[j] * w.obs[j, 1] * w.obs[j, 1]
+        hertz += hertz_potential(dlt, wheels.hertz_g[j])
+    store_energy(row, out, vehicle, state, kinetic, strain, hertz)
+
+
+@njit(cache=True)
+def step(n, scheme, controls, track, vehicle, cars, wheels, state, w, stats):
+    """Advance the coupled 3D system from step n to n + 1; returns the status code.
+
+    Bundles: ``Scheme``, ``Controls``, :class:`Track3D`, ``VehicleMatrices`` (``preload``: the
+    generalised contact forces of the rigid-track equilibrium), :class:`CarSolve`,
+    :class:`Wheels3D`, ``State`` (``force`` (n_w, 4) = (N, Fx, H, Mz); updated in place), the work
+    arrays of :func:`allocate`. ``loop.integrate`` checks the displacements and records.
+    """
+    _predict_3d(scheme, track, vehicle, cars, state, w)
+    _rail_windows(n, scheme, controls.speed, controls.energy, track, wheels, w)
+    _influence(wheels, w)
+    _self_sensitivity(scheme, controls.speed, wheels, cars, w)
+    status = _newton_3d(n, scheme, controls, cars, wheels, state.force, w, stats)
+    if status == OK:
+        _correct_3d(scheme, track, vehicle, cars, wheels, state, w)
+    return status
+
+
+@njit(cache=True)
+def record_forces(row, energy, track, vehicle, wheels, state, w, out):
+    """Output row ``row``: N and the outward lateral force s·H (``out.force``
+    (n_out, n_w, 2)), and the energies.
+
+    ``out.energy`` (n_out, 7): kinetic, strain (with the potential of the constant loads), contact
+    potential (Hertz with the constraint), dissipated, gravity work, contact work (traction +
+    creep power on the bodies) and its creep part (J); ``out.energy_state`` (6,): dissipated,
+    contact and creep work so far, the last vᵀCv, contact and creep power.
+    """
+    for j in range(wheels.side.shape[0]):
+        out.force[row, j, 0] = state.force[j, 0]
+        out.force[row, j, 1] = wheels.side[j] * state.force[j, 2]
+    if energy:
+        _record_energy_3d(row, track, vehicle, wheels, state, w, out)
+
+
+allocate = _allocate_3d
+energy_rates = _energy_rates_3d

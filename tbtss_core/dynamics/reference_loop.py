@@ -32,7 +32,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.linalg.lapack import dpbtrs
 
-from tbtss_core.dynamics.simulate import Model, initial_state
+from tbtss_core.dynamics.vertical import VerticalModel as Model
+from tbtss_core.dynamics.vertical import initial_state
 from tbtss_core.model.sparse import lower_banded
 from tbtss_core.model.track import hermite_shape
 

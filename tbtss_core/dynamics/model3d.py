@@ -1,26 +1,41 @@
-"""``build_model`` and ``simulate`` of the 3D model (``spec.model == '3d'``).
+"""The 3D model (``spec.model == '3d'``): two rails, sleepers and blocks under a train of 38-DOF cars.
 
-Same structure as the vertical model (``simulate.py``): ``build_model_3d`` does everything that
-does not depend on the random fields (track mesh and DOF maps, the 38-DOF cars and their factors,
-contact parameters, the irregularity of both rails under every wheel at every step, the recorded
-DOFs); ``simulate_3d`` assembles the track for the fields, factorises its three systems, finds the
-static equilibrium and runs the compiled loop of ``newmark3d.py``.
+Like the vertical model (``vertical.py``, both implement ``protocol.Model``): ``build_model_3d``
+does everything that does not depend on the random fields (track mesh and DOF maps, the cars and
+their factors, contact parameters, the irregularity of both rails under every wheel at every
+step, the recorded DOFs); :meth:`Model3D.start` assembles the track for the fields, factorises
+its three systems, finds the static equilibrium and packs the bundles of the compiled loop
+(``newmark3d.py``). The run itself is the driver's (``simulate.py``).
 """
 
 from __future__ import annotations
 
 import math
-import time as _time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import scipy.sparse as sp
 
-from tbtss_core.dynamics import newmark, newmark3d
-from tbtss_core.dynamics.banded import FLUSH, BandedFactor, forward_window_any
-from tbtss_core.dynamics.result import SimulationCancelled, SimulationDiverged, SimulationResult
-from tbtss_core.dynamics.simulate import resolve_records, run_geometry
+from tbtss_core.dynamics import newmark3d
+from tbtss_core.dynamics.assembly import (
+    controls_of,
+    interaction_band,
+    reference_pad,
+    resolve_records,
+    run_geometry,
+    scheme_of,
+    start_velocities,
+    taper,
+    vehicle_matrices,
+    wheel_positions,
+    window_length,
+)
+from tbtss_core.dynamics.banded import FLUSH, BandedFactor
+from tbtss_core.dynamics.kernel import State, VehicleMatrices
+from tbtss_core.dynamics.protocol import CompiledModel, RunStart
+from tbtss_core.dynamics.scheme import effective_matrix
 from tbtss_core.dynamics.static3d import Static3DState, static_equilibrium_3d
 from tbtss_core.model.contact import static_compression
 from tbtss_core.model.creep import creep_coefficients
@@ -32,10 +47,8 @@ from tbtss_core.model.wheel_rail_geometry import ContactRows, WheelParameters, c
 from tbtss_core.presets import hertz_constant
 from tbtss_core.spec import VEHICLE_DOF_PATTERN_3D, SimulationSpec
 
-#: Steps per call of the compiled loop (``should_stop`` is polled between calls).
-CHUNK_STEPS = 1000
-#: Truncated substitutions stop where L⁻¹b has decayed below this fraction of its peak.
-WINDOW_DECAY = 1e-17
+#: Longest truncated substitution tried when the window lengths are measured, DOFs.
+WINDOW_PROBE = 6000
 #: DOFs of one 3D car (body and two bogies × 6, four wheelsets × 5).
 CAR_DOFS = 38
 #: Order of a wheelset's DOFs in the kernel.
@@ -43,8 +56,8 @@ WHEELSET_DOFS = ("x", "y", "z", "rx", "rz")
 
 
 @dataclass
-class Model3D:
-    """Everything of a 3D simulation that does not depend on the random fields.
+class Model3D(CompiledModel):
+    """Everything of a 3D simulation that does not depend on the random fields (a ``Model``).
 
     Attributes
     ----------
@@ -66,7 +79,7 @@ class Model3D:
     rate_z, rate_y : ndarray, shape (n_steps + 1, n_w) or (1, n_w)
         Their time derivatives at the moving contact (full with ``output.energy``, else only t = 0).
     record_names, record_kind, record_dofs, record_weights, requested_names, record_x
-        As in the vertical :class:`~tbtss_core.dynamics.simulate.Model`.
+        As in the vertical :class:`~tbtss_core.dynamics.vertical.VerticalModel`.
     coefficients : (β, γ, α_m, α_f)
     car_inverse : ndarray, shape (n_cars, 38, 38)
         S_v⁻¹ of each car, S_v = (1 − α_m)M + (1 − α_f)(γΔt C + βΔt² K).
@@ -75,6 +88,8 @@ class Model3D:
         S_v⁻¹ between wheelset i's DOFs and those of the four wheelsets of its car.
     q_static : ndarray, shape (n_v,)
         Contact forces of the rigid-track equilibrium on the vehicle (= −gravity).
+    vehicle_matrices : VehicleMatrices
+        The kernel's bundle of the vehicle's M, C, K, gravity and q_static (preload).
     """
 
     spec: SimulationSpec
@@ -102,7 +117,12 @@ class Model3D:
     car_dof0: np.ndarray
     wheelset_compliance: np.ndarray
     q_static: np.ndarray
-    vehicle_csr: dict = field(repr=False)
+    vehicle_matrices: VehicleMatrices = field(repr=False)
+
+    energy_terms: ClassVar[tuple[str, ...]] = ("kinetic", "strain", "hertz", "dissipated", "gravity_work",
+                                               "contact_work", "creep_work")
+    force_columns: ClassVar[int] = 2
+    contact_law: ClassVar[str] = "wheel–rail contact"
 
     @property
     def n_dof(self) -> int:
@@ -116,24 +136,9 @@ class Model3D:
     def prescribed(self) -> np.ndarray:
         return np.zeros(len(self.wheel_names), dtype=bool)
 
-    @property
-    def sleeper_x(self) -> np.ndarray:
-        return self.track.layout.sleeper_x()
-
-
-def _taper(travel: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cosine taper ½(1 − cos πs/L) of the distance travelled s, and its derivative d/ds."""
-    if length <= 0:
-        return np.ones_like(travel), np.zeros_like(travel)
-    s = np.clip(travel / length, 0.0, 1.0)
-    inside = travel < length
-    return 0.5 * (1 - np.cos(np.pi * s)), np.where(inside, 0.5 * np.pi / length * np.sin(np.pi * s), 0.0)
-
-
-def _csr_arrays(matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    m = sp.csr_matrix(matrix)
-    m.eliminate_zeros()
-    return m.indptr.astype(np.int64), m.indices.astype(np.int64), m.data.astype(float)
+    def start(self, fields: Mapping[str, np.ndarray] | None = None) -> RunStart:
+        """Assemble the track for ``fields``, find the equilibrium at t = 0 and pack the kernel bundles."""
+        return start_run_3d(self, fields)
 
 
 def _build_train(spec: SimulationSpec) -> tuple[VehicleModel, WheelParameters, list[str]]:
@@ -177,7 +182,7 @@ def wheelset_generalised_forces(wheels: WheelParameters, forces: np.ndarray) -> 
 def build_model_3d(spec: SimulationSpec) -> Model3D:
     """Build everything of a 3D run that does not depend on the random fields (pure; reusable)."""
     track_spec, solver, contact = spec.track, spec.solver, spec.contact
-    speed, dt = spec.speed, solver.dt
+    speed = spec.speed
     vehicle, wheels, wheel_names = _build_train(spec)
     nw = len(wheel_names)
     nws = nw // 2
@@ -192,10 +197,9 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
     track = Track3DModel(layout, track_spec.model_dump(), absorbing)
 
     # irregularity of each wheel's rail
-    t = np.arange(n_steps + 1) * dt
-    x_wheels = wheel_x0[None, :] + speed * t[:, None]
+    t, x_wheels = wheel_positions(spec, wheel_x0, n_steps)
     want_energy = spec.output.energy
-    taper, taper_rate = _taper(speed * t, track_spec.irregularity_taper_length)
+    ramp, ramp_rate = taper(speed * t, track_spec.irregularity_taper_length)
     side = wheels.side[None, :]
     if spec.irregularity.spectrum == "none" or not contact.irregularity_components:
         irr_z = np.zeros_like(x_wheels)
@@ -218,18 +222,18 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
             return z, yv
 
         z_raw, y_raw = profile(False)
-        irr_z = z_raw * taper[:, None]
-        irr_y = y_raw * taper[:, None]
+        irr_z = z_raw * ramp[:, None]
+        irr_y = y_raw * ramp[:, None]
         if want_energy:
             zs, ys = profile(True)
-            rate_z = speed * (zs * taper[:, None] + z_raw * taper_rate[:, None])
-            rate_y = speed * (ys * taper[:, None] + y_raw * taper_rate[:, None])
+            rate_z = speed * (zs * ramp[:, None] + z_raw * ramp_rate[:, None])
+            rate_y = speed * (ys * ramp[:, None] + y_raw * ramp_rate[:, None])
         else:
             # the start needs the rates at t = 0 only
             zs = np.asarray([sample.component_slope(c, wheel_x0) if c in used else np.zeros(nw)
                              for c in ("vertical", "cross_level", "alignment", "gauge")])
-            z0 = (zs[0] + 0.5 * wheels.side * zs[1]) * taper[0] + z_raw[0] * taper_rate[0]
-            y0 = (zs[2] + 0.5 * wheels.side * zs[3]) * taper[0] + y_raw[0] * taper_rate[0]
+            z0 = (zs[0] + 0.5 * wheels.side * zs[1]) * ramp[0] + z_raw[0] * ramp_rate[0]
+            y0 = (zs[2] + 0.5 * wheels.side * zs[3]) * ramp[0] + y_raw[0] * ramp_rate[0]
             rate_z, rate_y = speed * z0[None, :], speed * y0[None, :]
 
     # records
@@ -237,9 +241,7 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
     if names is None:
         n_cars = len(spec.train.car_list())
         names = [f"car{k}.body.{d}" for k in range(1, n_cars + 1) for d in ("z", "y")]
-        section = min(3, track_spec.zone_sections)
-        x_ref = (section - 0.5) * track_spec.section_length
-        x_pad = round(x_ref / track_spec.sleeper_spacing) * track_spec.sleeper_spacing
+        x_pad = reference_pad(spec)
         x_mid = x_pad + 0.5 * track_spec.sleeper_spacing
         names += [f"rail.left.z@x={x_pad}", f"rail.right.z@x={x_pad}", f"rail.left.z@x={x_mid}",
                   f"rail.left.y@x={x_pad}", f"rail.right.y@x={x_pad}", f"sleeper.z@x={x_pad}",
@@ -251,7 +253,7 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
 
     # vehicle: per-car inverses of S_v and the rigid-track contact forces
     beta, gamma, am, af = solver.coefficients()
-    s_v = (1 - am) * vehicle.mass + (1 - af) * (gamma * dt * vehicle.damping + beta * dt * dt * vehicle.stiffness)
+    s_v = effective_matrix(scheme_of(spec), vehicle.mass, vehicle.damping, vehicle.stiffness)
     n_cars = vehicle.n_dof // CAR_DOFS
     car_dof0 = np.arange(n_cars, dtype=np.int64) * CAR_DOFS
     outside = s_v.copy()
@@ -277,7 +279,6 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
     if unequal > 1e-9:
         raise ValueError(f"the 3d model needs laterally symmetric cars (left and right static wheel loads differ by "
                          f"{unequal:.2e} of the load)")
-    vehicle_csr = {name: _csr_arrays(getattr(vehicle, name)) for name in ("mass", "damping", "stiffness")}
 
     return Model3D(spec=spec, track=track, vehicle=vehicle, wheel_names=wheel_names, wheels=wheels,
                    wheelset_dofs=ws_dof, wheelset_car=ws_car, wheelset_x0=ws_x0, wheel_x0=wheel_x0, n_steps=n_steps,
@@ -286,7 +287,8 @@ def build_model_3d(spec: SimulationSpec) -> Model3D:
                    record_names=record_names, record_kind=kinds, record_dofs=record_dofs,
                    record_weights=record_weights, requested_names=requested,
                    record_x=record_x, coefficients=(beta, gamma, am, af), car_inverse=car_inverse, car_dof0=car_dof0,
-                   wheelset_compliance=compliance, q_static=q_static, vehicle_csr=vehicle_csr)
+                   wheelset_compliance=compliance, q_static=q_static,
+                   vehicle_matrices=vehicle_matrices(vehicle, q_static))
 
 
 @dataclass
@@ -332,8 +334,7 @@ def rows_at(model: Model3D, x_wheels: np.ndarray, z_irr: np.ndarray, y_irr: np.n
 def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None) -> InitialState3D:
     """Assemble the track for ``fields``, factorise its systems, find the static equilibrium at t = 0."""
     spec, track, vehicle = model.spec, model.track, model.vehicle
-    dt, speed = spec.solver.dt, spec.speed
-    beta, gamma, am, af = model.coefficients
+    speed = spec.speed
     per_sleeper = track.expand_fields(fields)
     values = track.matrices(per_sleeper)
     blocks = {"mass": [], "damping": [], "stiffness": []}
@@ -344,7 +345,7 @@ def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = N
             p = pat[name]
             mats[name] = sp.csr_matrix((val[name], p.indices, p.indptr), shape=(pat["n"],) * 2)
             blocks[name].append(mats[name])
-        S = (1 - am) * mats["mass"] + (1 - af) * (gamma * dt * mats["damping"] + beta * dt * dt * mats["stiffness"])
+        S = effective_matrix(scheme_of(spec), mats["mass"], mats["damping"], mats["stiffness"])
         bandwidth = max(pat["mass"].lower_bandwidth, pat["stiffness"].lower_bandwidth)
         factors.append(BandedFactor.factorise(lower_banded(S, bandwidth), "track matrix"))
         mass_factors.append(BandedFactor.factorise(lower_banded(mats["mass"], bandwidth), "track mass matrix"))
@@ -361,7 +362,8 @@ def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = N
         assert vehicle.dof_names[d0].endswith(".body.x")
         free[nt + d0] = False
     static = static_equilibrium_3d(K, rows, slope, model.wheels, q_static, free, speed)
-    u, v = static.u.copy(), static.v.copy()
+    u = static.u.copy()
+    v = np.concatenate(start_velocities(spec.solver.start, static.v[:nt], static.v[nt:]))
     o = (rows.u_rows @ u + rows.v_rows @ v + rows.offset).reshape(-1, 5)
     forces, _ = forces_and_jacobian(o, model.wheels)
     rhs = rows.load @ forces.ravel() - q_static - C @ v - K @ u
@@ -376,30 +378,17 @@ def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = N
 
 
 def _window_lengths(model: Model3D, factors: list[BandedFactor]) -> tuple[int, int, int]:
-    """DOFs over which L⁻¹b of each system's rail loads stays above WINDOW_DECAY of its peak, plus a bay."""
+    """Substitution length of each system's rail loads (``assembly.window_length``)."""
     track = model.track
-    probe = 6000
     xs = np.concatenate([model.wheelset_x0, [0.5 * track.layout.zone_length]])
-    lengths = []
     keys = (("Sv_w",), ("Sl_y",), ("A_w", "A_y"))
+    lengths = []
     for s, factor in enumerate(factors):
         lo, hi = track.offsets[s], track.offsets[s + 1]
+        loads = [(dofs - lo, weights) for x in xs for key in keys[s]
+                 for dofs, weights in [track.rail_vectors(float(x))[key]]]
         block = (hi - lo) // max(track.layout.n_sleepers, 1) + 1
-        z = np.zeros(min(probe, hi - lo))
-        longest = 0
-        for x in xs:
-            vectors = track.rail_vectors(float(x))
-            for key in keys[s]:
-                dofs, weights = vectors[key]
-                local = dofs - lo
-                forward_window_any(factor.rows, int(local.min()), local, weights, z)
-                mag = np.abs(z)
-                keep = np.flatnonzero(mag > WINDOW_DECAY * mag.max())
-                longest = max(longest, int(keep[-1]) + 1)
-        if longest >= z.size - block and z.size == probe:
-            raise RuntimeError("L⁻¹b does not decay within the probe length; the time step is too large for the "
-                               "truncated contact solution")
-        lengths.append(min(longest + block, hi - lo))
+        lengths.append(window_length(factor.rows, loads, block, WINDOW_PROBE))
     return tuple(lengths)
 
 
@@ -407,18 +396,10 @@ def _wheelset_band(model: Model3D, windows: tuple[int, int, int]) -> int:
     """Largest |i − k| of wheelsets that interact within one step (same car or overlapping windows)."""
     track = model.track
     ns = track.layout.n_sleepers
-    reach = 0.0
-    for s, window in enumerate(windows):
-        block = (track.offsets[s + 1] - track.offsets[s]) / ns
-        reach = max(reach, (window / block + 2) * track.layout.sleeper_spacing)
-    nws = model.wheelset_x0.size
-    band = 0
-    for i in range(nws):
-        for k in range(i + 1, nws):
-            if abs(model.wheelset_x0[i] - model.wheelset_x0[k]) <= 2 * reach or model.wheelset_car[i] == \
-                    model.wheelset_car[k]:
-                band = max(band, k - i)
-    return band
+    reach = max((window / ((track.offsets[s + 1] - track.offsets[s]) / ns) + 2) * track.layout.sleeper_spacing
+                for s, window in enumerate(windows))
+    same_car = model.wheelset_car[:, None] == model.wheelset_car[None, :]
+    return interaction_band(model.wheelset_x0, 2 * reach, same_car)
 
 
 def contact_power(model: Model3D, rows: ContactRows, u: np.ndarray, v: np.ndarray, forces: np.ndarray,
@@ -447,135 +428,70 @@ def contact_power(model: Model3D, rows: ContactRows, u: np.ndarray, v: np.ndarra
     return power, creep_power
 
 
-def simulate_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None, *,
-                should_stop: Callable[[], bool] | None = None) -> SimulationResult:
-    """Run one deterministic 3D simulation (see :func:`tbtss_core.dynamics.simulate.simulate`)."""
-    wall0 = _time.perf_counter()
-    spec, track, vehicle = model.spec, model.track, model.vehicle
-    solver = spec.solver
-    dt, speed = solver.dt, spec.speed
-    beta, gamma, am, af = model.coefficients
-    start = initial_state_3d(model, fields)
-    nt, nv, nw = track.n_dof, vehicle.n_dof, len(model.wheel_names)
-    u, v, a = start.u, start.v, start.a
-    ut, vt, at = u[:nt].copy(), v[:nt].copy(), a[:nt].copy()
-    uv, vv, av = u[nt:].copy(), v[nt:].copy(), a[nt:].copy()
-    force = np.ascontiguousarray(start.forces.copy())
-    tMa = start.mass[:nt, :nt] @ at
-    vMa = vehicle.mass @ av
-    et, ev = tMa.copy(), vMa.copy()
-    windows = _window_lengths(model, start.factors)
-    band = _wheelset_band(model, windows)
-
-    dec = spec.decimation
-    n_out = model.n_steps // dec + 1
-    n_rec = len(model.record_names)
-    out_u = np.zeros((n_out, n_rec))
-    out_v = np.zeros((n_out, n_rec))
-    out_a = np.zeros((n_out, n_rec))
-    out_f = np.zeros((n_out, nw, 2))
-    newmark.record(0, model.record_kind, model.record_dofs, model.record_weights, ut, vt, at, uv, vv, av,
-                        out_u, out_v, out_a)
-    out_f[0, :, 0] = force[:, 0]
-    out_f[0, :, 1] = model.wheels.side * force[:, 2]
-    want_energy = spec.output.energy
-    energy = np.zeros((n_out, 7) if want_energy else (1, 7))
-    energy_state = np.zeros(6)
-    if want_energy:
-        M, C, K, rows = start.mass, start.damping, start.stiffness, start.rows
-        o = (rows.u_rows @ u + rows.offset).reshape(-1, 5)
-        delta = np.maximum(o[:, 0] + 0.5 * model.wheels.kappa * o[:, 1] ** 2, 0.0)
-        hertz0 = float(np.sum(0.4 * delta**2.5 / model.wheels.hertz_g**1.5))
-        gravity0 = float(vehicle.gravity_load @ uv)
-        strain0 = 0.5 * u @ (K @ u) + float((model.q_static + vehicle.gravity_load) @ uv)
-        energy[0] = [0.5 * v @ (M @ v), strain0, hertz0, 0.0, gravity0, 0.0, 0.0]
-        energy_state[2] = v @ (C @ v)
-        energy_state[3], energy_state[5] = contact_power(model, rows, u, v, force, model.wheel_x0, model.rate_z[0],
-                                                         model.rate_y[0])
-
-    lay = track.layout
-    coef = np.array([dt, beta, gamma, am, af, speed, solver.contact_tolerance, solver.max_force_factor,
-                     lay.x_start, lay.element_length, spec.track.rail_head_above_axis,
-                     spec.contact.friction_coefficient])
-    iparam = np.array([solver.max_contact_iterations, dec, windows[0], windows[1], windows[2], band,
-                       int(want_energy), int(spec.track.rail_damping > 0), int(model.wheels.saturate), CAR_DOFS],
-                      dtype=np.int64)
-    springs = track.spring_groups(start.fields)
+def _kernel_track(model: Model3D, start: InitialState3D, windows: tuple[int, int, int]) -> newmark3d.Track3D:
+    """The kernel's track bundle for one run (springs of the run's fields, the three factors, windows)."""
+    track, lay = model.track, model.track.layout
     u32 = np.uint32
     f0, f1, f2 = start.factors
-    v_m, v_c, v_k = (model.vehicle_csr[name] for name in ("mass", "damping", "stiffness"))
-    stats = np.zeros(5, dtype=np.int64)
-    wp = model.wheels.kernel_array()
-    offsets = np.asarray(track.offsets, dtype=np.int64)
-    args_track = (track.beam_dof0.astype(u32), track.beam_stiffness, track.beam_damping, track.beam_mass,
-                  track.torsion_dof.astype(u32), track.torsion_stiffness, track.torsion_damping, track.torsion_mass,
-                  *springs, track.lumped_mass_dofs.astype(u32), track.lumped_mass, track.sv_w, track.sl_v, track.a_w, offsets,
-                  f0.rows, f0.inv_d, f1.rows, f1.inv_d, f2.rows, f2.inv_d)
-    args_vehicle = (*v_m, *v_c, *v_k, model.car_inverse, model.car_dof0, model.wheelset_compliance,
-                    model.wheelset_dofs, model.wheelset_car, model.wheelset_x0, wp, model.q_static)
+    return newmark3d.Track3D(
+        track.beam_dof0.astype(u32), track.beam_stiffness, track.beam_damping, track.beam_mass,
+        track.torsion_dof.astype(u32), track.torsion_stiffness, track.torsion_damping, track.torsion_mass,
+        *track.spring_groups(start.fields), track.lumped_mass_dofs.astype(u32), track.lumped_mass, track.sv_w,
+        track.sl_v, track.a_w, np.asarray(track.offsets, dtype=np.int64), f0.rows, f0.inv_d, f1.rows, f1.inv_d,
+        f2.rows, f2.inv_d, bool(model.spec.track.rail_damping > 0), float(lay.x_start), float(lay.element_length),
+        float(model.spec.track.rail_head_above_axis),
+        np.array([windows[0], windows[1], windows[2], windows[2]], dtype=np.int64))
 
-    loop0 = _time.perf_counter()
-    step = 0
-    while step < model.n_steps:
-        if should_stop is not None and should_stop():
-            raise SimulationCancelled(step * dt)
-        end = min(step + CHUNK_STEPS, model.n_steps)
-        status = newmark3d.integrate_3d(step, end, coef, iparam, *args_track, *args_vehicle,
-                                        ut, vt, at, et, tMa, uv, vv, av, ev, vMa, vehicle.gravity_load,
-                                        model.irregularity_z, model.irregularity_y, model.rate_z, model.rate_y,
-                                        force, model.record_kind, model.record_dofs, model.record_weights,
-                                        out_u, out_v, out_a, out_f, energy, energy_state, stats)
-        if status != newmark.OK:
-            _raise_diverged_3d(model, status, int(stats[2]), int(stats[3]))
-        step = end
-    loop_seconds = _time.perf_counter() - loop0
 
-    time_axis = np.arange(n_out) * dec * dt
+def _kernel_wheels(model: Model3D, band: int) -> newmark3d.Wheels3D:
+    wh = model.wheels
+    return newmark3d.Wheels3D(
+        wh.side, wh.b0, wh.r0, wh.kappa, wh.static_load, wh.delta0, wh.hertz_g, np.ascontiguousarray(wh.creep),
+        float(wh.tan_angle), float(wh.conicity), float(wh.friction), bool(wh.saturate), model.wheelset_dofs,
+        model.wheelset_car, model.wheelset_x0, model.irregularity_z, model.irregularity_y, model.rate_z, model.rate_y,
+        int(band))
+
+
+def _start_energy_3d(model: Model3D, start: InitialState3D) -> tuple[np.ndarray, np.ndarray]:
+    """The energy row at t = 0 and the kernel's energy state (dissipation, contact and creep power)."""
+    M, C, K, rows = start.mass, start.damping, start.stiffness, start.rows
+    u, v, uv = start.u, start.v, start.u[model.track.n_dof:]
+    o = (rows.u_rows @ u + rows.offset).reshape(-1, 5)
+    delta = np.maximum(o[:, 0] + 0.5 * model.wheels.kappa * o[:, 1] ** 2, 0.0)
+    hertz0 = float(np.sum(0.4 * delta**2.5 / model.wheels.hertz_g**1.5))
+    gravity0 = float(model.vehicle.gravity_load @ uv)
+    strain0 = 0.5 * u @ (K @ u) + float((model.q_static + model.vehicle.gravity_load) @ uv)
+    energy = np.array([0.5 * v @ (M @ v), strain0, hertz0, 0.0, gravity0, 0.0, 0.0])
+    power, creep_power = contact_power(model, rows, u, v, start.forces, model.wheel_x0, model.rate_z[0],
+                                       model.rate_y[0])
+    return energy, np.array([0.0, 0.0, v @ (C @ v), power, 0.0, creep_power])
+
+
+def start_run_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None) -> RunStart:
+    """:meth:`Model3D.start`: the run's kernel bundles and state at t = 0."""
+    start = initial_state_3d(model, fields)
+    nt = model.track.n_dof
+    u, v, a = start.u, start.v, start.a
+    at, av = a[:nt].copy(), a[nt:].copy()
+    mat, mav = start.mass[:nt, :nt] @ at, model.vehicle.mass @ av
+    force = np.ascontiguousarray(start.forces.copy())
+    state = State(u[:nt].copy(), v[:nt].copy(), at, mat.copy(), mat, u[nt:].copy(), v[nt:].copy(), av, mav.copy(),
+                  mav, force)
+    windows = _window_lengths(model, start.factors)
+    band = _wheelset_band(model, windows)
+    cars = newmark3d.CarSolve(model.car_inverse, model.car_dof0, CAR_DOFS, model.wheelset_compliance)
+    arguments = (scheme_of(model.spec), controls_of(model.spec), _kernel_track(model, start, windows),
+                 model.vehicle_matrices, cars, _kernel_wheels(model, band))
+    energy, energy_state = _start_energy_3d(model, start) if model.spec.output.energy else (None, np.zeros(6))
+    recorded = np.column_stack([force[:, 0], model.wheels.side * force[:, 2]])
+    track = model.track
     metadata = {
-        "model": "3d", "dof": model.n_dof, "track_dof": nt, "vehicle_dof": nv,
+        "start": model.spec.solver.start,
         "track_system_dofs": {name: track.offsets[s + 1] - track.offsets[s]
                               for s, name in enumerate(("S_vert", "S_lat", "A"))},
         "track_bandwidths": [f.bandwidth for f in start.factors],
-        "steps": model.n_steps, "dt": dt, "decimation": dec, "scheme": solver.scheme,
-        "coefficients": {"beta": beta, "gamma": gamma, "alpha_m": am, "alpha_f": af},
-        "wall_seconds": _time.perf_counter() - wall0, "loop_seconds": loop_seconds,
-        "static_wheel_loads": dict(zip(model.wheel_names, model.wheels.static_load.tolist(), strict=True)),
         "creep_coefficients": {name: dict(zip(("f11", "f22", "f23", "f33"), row.tolist(), strict=True))
                                for name, row in zip(model.wheel_names, model.wheels.creep, strict=True)},
         "static_residual": start.static.residual, "static_iterations": start.static.iterations,
-        "contact_iterations_mean": float(stats[0]) / max(model.n_steps, 1),
-        "contact_iterations_max": int(stats[1]), "contact_tolerance": solver.contact_tolerance,
-        "flushed_values": int(stats[4]), "window_dofs": list(windows), "wheelset_band": band,
-        "n_sleepers": lay.n_sleepers, "track_x": [lay.x_start, lay.x_end],
-        "absorbing_lengths": list(track.absorbing_lengths), "recorded_x": dict(model.record_x),
-        "requested_dof_names": dict(model.requested_names),
-        "wheel_x0": dict(zip(model.wheel_names, model.wheel_x0.tolist(), strict=True)),
-    }
-    energy_out = None
-    if want_energy:
-        energy_out = {key: energy[:, k].copy() for k, key in enumerate(
-            ("kinetic", "strain", "hertz", "dissipated", "gravity_work", "contact_work", "creep_work"))}
-        energy_out["gravity_work"] -= energy_out["gravity_work"][0]
-    return SimulationResult(time=time_axis, dof_names=list(model.record_names), displacement=out_u,
-                            velocity=out_v, acceleration=out_a, wheel_names=list(model.wheel_names),
-                            wheel_rail_force=np.ascontiguousarray(out_f[:, :, 0]), metadata=metadata,
-                            energy=energy_out, lateral_force=np.ascontiguousarray(out_f[:, :, 1]))
-
-
-def _raise_diverged_3d(model: Model3D, status: int, step: int, index: int) -> None:
-    t = step * model.spec.solver.dt
-    nw, nt = len(model.wheel_names), model.track.n_dof
-    if 0 <= index < nw:
-        x = model.wheel_x0[index] + model.spec.speed * t
-        where = f"{model.wheel_names[index]} (x = {x:.3f} m)"
-    elif nw <= index < nw + nt:
-        k = index - nw
-        where = f"track DOF {k} ({model.track.dof_kind[k]} at x = {model.track.dof_x[k]:.3f} m)"
-    else:
-        where = f"vehicle DOF {model.vehicle.dof_names[index - nw - nt]}"
-    reason = {newmark.RUNAWAY_CONTACT: f"contact force above {model.spec.solver.max_force_factor:g}× the static "
-                                       "wheel load (runaway contact)",
-              newmark.NO_CONTACT_CONVERGENCE: "the wheel–rail contact iteration did not converge",
-              newmark.NON_FINITE: "non-finite value",
-              newmark.RUNAWAY_DISPLACEMENT: f"displacement beyond {newmark.MAX_DISPLACEMENT:g} m"}[status]
-    raise SimulationDiverged(t, where, reason)
+        "window_dofs": list(windows), "wheelset_band": band}
+    return RunStart(arguments, state, recorded, energy, energy_state, metadata)

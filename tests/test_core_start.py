@@ -1,0 +1,45 @@
+"""Start states (issue 12): ``solver.start = 'rest' | 'quasi-static'`` leave no car body transient.
+
+On smooth track a uniform, steadily moving train excites the car bodies only through the sleeper
+passing (113 Hz at 250 km/h, far above their ~1 Hz suspension modes): their acceleration over the
+zone must stay below 5e-4 m/s². The former start, which carried the vehicle's V·dU/dx (a car body
+velocity of 6e-4 m/s that depends on where the wheels stand in their bays), gave 2.9e-3 m/s² there.
+"""
+
+import numpy as np
+import pytest
+
+from tbtss_core import SimulationSpec, build_model, simulate
+
+
+def smooth_run(model_kind, start):
+    spec = SimulationSpec.model_validate({
+        "model": model_kind, "train": "1M1T", "speed_kmh": 250.0, "irregularity": {"spectrum": "none"},
+        "solver": {"start": start}, "output": {"record": ["car1.body.z", "car2.body.z"]}})
+    model = build_model(spec)
+    return model, simulate(model)
+
+
+@pytest.mark.parametrize("model_kind", ["vertical", "3d"])
+@pytest.mark.parametrize("start", ["rest", "quasi-static"])
+def test_smooth_track_car_body_acceleration_over_the_zone_below_5e_4(model_kind, start):
+    model, result = smooth_run(model_kind, start)
+    assert result.metadata["start"] == start
+    # from the front wheel entering the zone to the last wheel leaving it
+    t_in = -model.wheel_x0.max() / model.spec.speed
+    t_out = (model.spec.track.zone_length - model.wheel_x0.min()) / model.spec.speed
+    inside = (result.time >= t_in) & (result.time <= t_out)
+    assert inside.sum() > 1000
+    assert np.abs(result.acceleration[inside]).max() <= 5e-4
+    # both starts hold the vehicle at rest at t = 0; 'rest' also the track
+    assert np.all(result.velocity[0] == 0.0)
+
+
+def test_quasi_static_is_the_default_and_moves_the_track_only():
+    spec = SimulationSpec.model_validate({"train": "1M", "speed_kmh": 250.0, "solver": {"duration": 0.001},
+                                          "output": {"record": ["car1.body.z", "car1.wheelset1.z", "rail.z@x=-29.5"]}})
+    assert spec.solver.start == "quasi-static"
+    result = simulate(spec)
+    assert result.velocity[0, 0] == 0.0 and result.velocity[0, 1] == 0.0
+    # the rail just ahead of the front wheel (x = -30 m at t = 0) moves with the static basin
+    assert abs(result.velocity[0, 2]) > 1e-6
