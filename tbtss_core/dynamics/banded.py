@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from numba import njit
+
+from tbtss_core.dynamics.compiled import step_piece
 
 FLUSH = 1e-150
 
@@ -89,7 +90,7 @@ class BandedFactor:
         return x
 
 
-@njit(cache=True)
+@step_piece
 def forward(rows, rhs, y, counter):
     """Solve L̃ y = rhs (unit lower, full length)."""
     n, w1 = rows.shape
@@ -132,7 +133,7 @@ def forward(rows, rhs, y, counter):
         y1 = s
 
 
-@njit(cache=True)
+@step_piece
 def _forward_generic(rows, rhs, y, counter):
     n, w1 = rows.shape
     w = w1 - 1
@@ -150,7 +151,7 @@ def _forward_generic(rows, rhs, y, counter):
         y[i] = s
 
 
-@njit(cache=True)
+@step_piece
 def backward(cols, inv_d, y, x, counter):
     """Solve L̃ᵀ x = D⁻¹ y (full length); together with ``forward``, x = A⁻¹ rhs."""
     n, w1 = cols.shape
@@ -193,7 +194,7 @@ def backward(cols, inv_d, y, x, counter):
         x1 = s
 
 
-@njit(cache=True)
+@step_piece
 def _backward_generic(cols, inv_d, y, x, counter):
     n, w1 = cols.shape
     w = w1 - 1
@@ -211,7 +212,7 @@ def _backward_generic(cols, inv_d, y, x, counter):
         x[i] = s
 
 
-@njit(cache=True)
+@step_piece
 def forward_window(rows, start, dofs, weights, z):
     """Truncated forward substitution of a sparse right-hand side: z = (L̃⁻¹ b)[start : start + len(z)].
 
@@ -266,7 +267,7 @@ def forward_window(rows, start, dofs, weights, z):
 # register scheme as the width-8 substitutions above, sixteen values deep.
 
 
-@njit(cache=True)
+@step_piece
 def forward16(rows, rhs, y, counter):
     """Solve L̃ y = rhs (unit lower, full length); ``rows`` of 17 columns (bandwidth ≤ 16)."""
     n = rows.shape[0]
@@ -322,7 +323,7 @@ def forward16(rows, rhs, y, counter):
         y1 = s
 
 
-@njit(cache=True)
+@step_piece
 def backward16(cols, inv_d, y, x, counter):
     """Solve L̃ᵀ x = D⁻¹ y (full length); ``cols`` of 17 columns (bandwidth ≤ 16)."""
     n = cols.shape[0]
@@ -378,7 +379,7 @@ def backward16(cols, inv_d, y, x, counter):
         x1 = s
 
 
-@njit(cache=True)
+@step_piece
 def forward_window16(rows, start, dofs, weights, z):
     """:func:`forward_window` for ``rows`` of 17 columns (bandwidth ≤ 16)."""
     n = rows.shape[0]
@@ -428,7 +429,7 @@ def forward_window16(rows, start, dofs, weights, z):
         z1 = s
 
 
-@njit(cache=True)
+@step_piece
 def forward_any(rows, rhs, y, counter):
     """:func:`forward` or :func:`forward16` by the width of ``rows``."""
     if rows.shape[1] == 17:
@@ -437,7 +438,7 @@ def forward_any(rows, rhs, y, counter):
         forward(rows, rhs, y, counter)
 
 
-@njit(cache=True)
+@step_piece
 def forward_window_any(rows, start, dofs, weights, z):
     """:func:`forward_window` or :func:`forward_window16` by the width of ``rows``."""
     if rows.shape[1] == 17:
@@ -452,7 +453,7 @@ def forward_window_any(rows, start, dofs, weights, z):
 # cache better (−15 % for the six substitutions of a 3D step).
 
 
-@njit(cache=True)
+@step_piece
 def backward8_rows(rows, inv_d, y, x, counter):
     """:func:`backward` from the row storage (``rows`` of 9 columns): L̃[i + d, i] = rows[i + d, d]."""
     n = rows.shape[0]
@@ -490,7 +491,7 @@ def backward8_rows(rows, inv_d, y, x, counter):
         x2 = x1
         x1 = s
 
-@njit(cache=True)
+@step_piece
 def backward16_rows(rows, inv_d, y, x, counter):
     """:func:`backward16` from the row storage (``rows`` of 17 columns)."""
     n = rows.shape[0]
@@ -546,7 +547,7 @@ def backward16_rows(rows, inv_d, y, x, counter):
 
 
 
-@njit(cache=True)
+@step_piece
 def backward_rows_any(rows, inv_d, y, x, counter):
     """Solve L̃ᵀ x = D⁻¹ y reading ``rows`` (9 or 17 columns; other widths by the generic loop)."""
     w1 = rows.shape[1]

@@ -22,9 +22,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from tbtss_core.dynamics.banded import forward_window_any
+from tbtss_core.dynamics.compiled import step_piece, step_piece_fastmath
 from tbtss_core.dynamics.scheme import add_history, carry_balance, correct, history_rhs, predict
 
 #: Kernel status codes.
@@ -136,7 +136,7 @@ class Output(NamedTuple):
     stats: np.ndarray
 
 
-@njit(cache=True)
+@step_piece
 def beam_forces(node_dofs, ke, ce, damped, u, v, out, scale):
     """out += scale·(K_e u + C_e v) over a chain of equal two-node beam elements.
 
@@ -180,7 +180,7 @@ def beam_forces(node_dofs, ke, ce, damped, u, v, out, scale):
         out[b + 1] += scale * f3
 
 
-@njit(cache=True)
+@step_piece
 def beam_mass_times(node_dofs, me, x, out):
     """out += M_e x over a chain of equal two-node beam elements (consistent mass ``me`` (4, 4))."""
     for e in range(node_dofs.shape[0] - 1):
@@ -196,7 +196,7 @@ def beam_mass_times(node_dofs, me, x, out):
         out[b + 1] += me[3, 0] * x0 + me[3, 1] * x1 + me[3, 2] * x2 + me[3, 3] * x3
 
 
-@njit(cache=True)
+@step_piece
 def rail_element(x, x_start, element_length, n_nodes):
     """The rail element under x and the local coordinate ξ ∈ [0, 1] in it (clamped to the rail)."""
     s = (x - x_start) / element_length
@@ -208,7 +208,7 @@ def rail_element(x, x_start, element_length, n_nodes):
     return e, s - e
 
 
-@njit(cache=True)
+@step_piece
 def hermite(xi, le, h, hs):
     """Hermite values h and slopes hs (d/dx) of (w_a, θ_a, w_b, θ_b) at ξ of an element of length le."""
     xi2 = xi * xi
@@ -223,7 +223,7 @@ def hermite(xi, le, h, hs):
     hs[3] = 3.0 * xi2 - 2.0 * xi
 
 
-@njit(cache=True, fastmath={"reassoc", "contract"})
+@step_piece_fastmath
 def dot(x, x0, y, y0, m):
     """Σ_k x[x0 + k]·y[y0 + k] for k < m (reassociated so that it vectorises)."""
     s = 0.0
@@ -232,7 +232,7 @@ def dot(x, x0, y, y0, m):
     return s
 
 
-@njit(cache=True)
+@step_piece
 def matvec_add(indptr, indices, data, x, out, scale):
     """out += scale · A x (CSR; the small vehicle matrices)."""
     n = indptr.shape[0] - 1
@@ -243,7 +243,7 @@ def matvec_add(indptr, indices, data, x, out, scale):
         out[i] += scale * s
 
 
-@njit(cache=True)
+@step_piece
 def quadratic(indptr, indices, data, x):
     """xᵀ A x (CSR)."""
     n = indptr.shape[0] - 1
@@ -256,7 +256,7 @@ def quadratic(indptr, indices, data, x):
     return total
 
 
-@njit(cache=True)
+@step_piece
 def window_dot(za, sa, la, zb, sb, lb):
     """Σ za[k]·zb[k + sa − sb] over the overlap of two windows starting at DOFs sa and sb."""
     off = sa - sb
@@ -267,7 +267,7 @@ def window_dot(za, sa, la, zb, sb, lb):
     return dot(za, -off, zb, 0, lim) if lim > 0 else 0.0
 
 
-@njit(cache=True)
+@step_piece
 def window_response(rows, inv_d, start, dofs, weights, window, size, z, zd, y, y0):
     """The truncated substitution z = (L̃⁻¹ b)[start:] of a rail load b and its product with y.
 
@@ -282,7 +282,7 @@ def window_response(rows, inv_d, start, dofs, weights, window, size, z, zd, y, y
     return m, dot(zd, 0, y, y0 + start, m)
 
 
-@njit(cache=True)
+@step_piece
 def add_window(y, y0, start, m, z, coefficient):
     """y[y0 + start + k] += coefficient·z[k] for k < m (a contact load's part of L̃⁻¹ R)."""
     if coefficient != 0.0:
@@ -290,14 +290,14 @@ def add_window(y, y0, start, m, z, coefficient):
             y[y0 + start + k] += coefficient * z[k]
 
 
-@njit(cache=True)
+@step_piece
 def predict_track(scheme, state, up, vp, rhs):
     """Track predictors ũ, ṽ and the history part of its right-hand side (the model adds −(K ũ + C ṽ))."""
     predict(scheme, state.ut, state.vt, state.at, up, vp)
     history_rhs(scheme, state.et, state.mat, rhs)
 
 
-@njit(cache=True)
+@step_piece
 def predict_vehicle(scheme, vehicle, state, uvp, vvp, rhs_v):
     """Vehicle predictors and right-hand side (1 − α_f)(−preload − K ũ − C ṽ) + α_f e_n − α_m M a_n."""
     predict(scheme, state.uv, state.vv, state.av, uvp, vvp)
@@ -309,7 +309,7 @@ def predict_vehicle(scheme, vehicle, state, uvp, vvp, rhs_v):
     add_history(scheme, state.ev, state.mav, rhs_v)
 
 
-@njit(cache=True)
+@step_piece
 def finish_step(scheme, vehicle, state, up, vp, uvp, vvp, av_new, mat_new, work_v):
     """Correctors of both subsystems and the recursion of e_n (``mat_new`` = M_t a_{n+1} if generalised)."""
     correct(scheme, up, vp, state.at, state.ut, state.vt)
@@ -324,7 +324,7 @@ def finish_step(scheme, vehicle, state, up, vp, uvp, vvp, av_new, mat_new, work_
         state.av[k] = av_new[k]
 
 
-@njit(cache=True)
+@step_piece
 def _beyond(x, first, step, stats):
     for k in range(x.shape[0]):
         if not abs(x[k]) < MAX_DISPLACEMENT:
@@ -334,7 +334,7 @@ def _beyond(x, first, step, stats):
     return OK
 
 
-@njit(cache=True)
+@step_piece
 def check_displacements(step, state, n_wheels, stats):
     """Every :data:`CHECK_EVERY` steps: a non-finite or runaway displacement stops the run."""
     if step % CHECK_EVERY != 0:
@@ -345,7 +345,7 @@ def check_displacements(step, state, n_wheels, stats):
     return _beyond(state.uv, n_wheels + state.ut.shape[0], step, stats)
 
 
-@njit(cache=True)
+@step_piece
 def check_runaway(step, normal_force, static_load, force_factor, stats):
     """A normal force above ``force_factor`` × its static load is a runaway contact."""
     for j in range(static_load.shape[0]):
@@ -356,14 +356,14 @@ def check_runaway(step, normal_force, static_load, force_factor, stats):
     return OK
 
 
-@njit(cache=True)
+@step_piece
 def count_iterations(stats, iterations):
     stats[0] += iterations
     if iterations > stats[1]:
         stats[1] = iterations
 
 
-@njit(cache=True)
+@step_piece
 def keep_largest(step_max, worst, change, load, index):
     """(step_max, worst) updated with a Newton force change relative to its static load (NaN wins)."""
     rel = abs(change) / load
@@ -372,7 +372,7 @@ def keep_largest(step_max, worst, change, load, index):
     return step_max, worst
 
 
-@njit(cache=True)
+@step_piece
 def newton_verdict(step, iterations, step_max, worst, controls, normal_force, static_load, stats):
     """After a Newton update of step ``step``: (stop, status) — stop on a non-finite update or on convergence.
 
@@ -389,7 +389,7 @@ def newton_verdict(step, iterations, step_max, worst, controls, normal_force, st
     return False, OK
 
 
-@njit(cache=True)
+@step_piece
 def newton_failed(step, iterations, worst, stats):
     """The status of a Newton iteration that ran out of iterations at step ``step``."""
     count_iterations(stats, iterations)
@@ -398,7 +398,7 @@ def newton_failed(step, iterations, worst, stats):
     return NO_CONTACT_CONVERGENCE
 
 
-@njit(cache=True)
+@step_piece
 def record(row, out, state):
     """Write the recorded DOFs (linear combinations of the state) into output row ``row``."""
     for r in range(out.kind.shape[0]):
@@ -422,7 +422,7 @@ def record(row, out, state):
         out.a[row, r] = sa
 
 
-@njit(cache=True)
+@step_piece
 def accumulate_energy(energy_state, dt, dissipation, power, creep_power):
     """Trapezoidal integrals of the dissipation, the contact power and (3D) the creep power.
 
@@ -437,7 +437,7 @@ def accumulate_energy(energy_state, dt, dissipation, power, creep_power):
         energy_state[5] = creep_power
 
 
-@njit(cache=True)
+@step_piece
 def vehicle_energies(vehicle, state):
     """The vehicle's kinetic energy ½vᵀMv, its strain energy and the gravity work g·u_v (J).
 
@@ -455,7 +455,7 @@ def vehicle_energies(vehicle, state):
     return kinetic, strain + pre, wg
 
 
-@njit(cache=True)
+@step_piece
 def hertz_potential(compression, hertz_g):
     """Energy stored in a Hertz contact, (2/5)·δ^{5/2}/G^{3/2} for δ > 0 (J)."""
     if compression > 0.0:
@@ -463,7 +463,7 @@ def hertz_potential(compression, hertz_g):
     return 0.0
 
 
-@njit(cache=True)
+@step_piece
 def store_energy(row, out, vehicle, state, track_kinetic, track_strain, contact_potential):
     """One recorded row of the energy balance: the track's and the vehicle's energies, the integrals."""
     kin_v, strain_v, gravity_work = vehicle_energies(vehicle, state)

@@ -13,6 +13,7 @@ from numba import njit
 from numba.extending import overload
 
 from tbtss_core.dynamics import newmark, newmark3d
+from tbtss_core.dynamics.compiled import step_piece
 from tbtss_core.dynamics.kernel import OK, check_displacements, record
 
 
@@ -46,7 +47,7 @@ def record_forces(row, energy, track, vehicle, wheels, state, w, out):
     raise NotImplementedError
 
 
-@overload(allocate)
+@overload(allocate, inline="always")
 def _allocate(track, wheels, nt, nv):
     kernel = _module_of(track)
     if kernel is not None:
@@ -55,7 +56,7 @@ def _allocate(track, wheels, nt, nv):
     return None
 
 
-@overload(step)
+@overload(step, inline="always")
 def _step(n, scheme, controls, track, vehicle, solve, wheels, state, w, stats):
     kernel = _module_of(track)
     if kernel is not None:
@@ -65,7 +66,7 @@ def _step(n, scheme, controls, track, vehicle, solve, wheels, state, w, stats):
     return None
 
 
-@overload(energy_rates)
+@overload(energy_rates, inline="always")
 def _energy_rates(scheme, speed, n, track, vehicle, wheels, state, w, out):
     kernel = _module_of(track)
     if kernel is not None:
@@ -75,7 +76,7 @@ def _energy_rates(scheme, speed, n, track, vehicle, wheels, state, w, out):
     return None
 
 
-@overload(record_forces)
+@overload(record_forces, inline="always")
 def _record_forces(row, energy, track, vehicle, wheels, state, w, out):
     kernel = _module_of(track)
     if kernel is not None:
@@ -108,6 +109,14 @@ def integrate(step_begin, step_end, scheme, controls, track, vehicle, solve, whe
         Status code (``kernel.OK``, ``NON_FINITE``, ``RUNAWAY_CONTACT``, …).
     """
     w = allocate(track, wheels, state.ut.shape[0], state.uv.shape[0])
+    status = _run(step_begin, step_end, scheme, controls, track, vehicle, solve, wheels, state, out, w)
+    out.stats[4] += w.counter[0]
+    return status
+
+
+@step_piece
+def _run(step_begin, step_end, scheme, controls, track, vehicle, solve, wheels, state, out, w):
+    """The steps of :func:`integrate` on the work arrays ``w`` (no reference counting: see ``compiled``)."""
     for n in range(step_begin, step_end):
         status = step(n, scheme, controls, track, vehicle, solve, wheels, state, w, out.stats)
         if status == OK:
@@ -120,5 +129,4 @@ def integrate(step_begin, step_end, scheme, controls, track, vehicle, solve, whe
             row = (n + 1) // controls.decimation
             record(row, out, state)
             record_forces(row, controls.energy, track, vehicle, wheels, state, w, out)
-    out.stats[4] += w.counter[0]
     return OK

@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from tbtss_core.dynamics.banded import backward, forward
+from tbtss_core.dynamics.compiled import step_piece
 from tbtss_core.dynamics.kernel import (
     NON_FINITE,
     OK,
@@ -54,7 +55,7 @@ from tbtss_core.dynamics.kernel import (
 from tbtss_core.model.contact import hertz_force_and_slope
 
 
-@njit(cache=True)
+@step_piece
 def internal_forces(node_w, ke, ce, rail_damped, spr_a, spr_b, spr_k, spr_c, gnd_a, gnd_k, gnd_c, u, v, out, scale):
     """out += scale·(K u + C v) of the track, element by element.
 
@@ -86,7 +87,7 @@ def internal_forces(node_w, ke, ce, rail_damped, spr_a, spr_b, spr_k, spr_c, gnd
         out[a] += scale * (gnd_k[q] * u[a] + gnd_c[q] * v[a])
 
 
-@njit(cache=True)
+@step_piece
 def mass_times(node_w, me, lm_dofs, lm_values, x, out):
     """out = M x of the track (consistent rail mass, lumped sleeper/ballast/subgrade masses)."""
     for k in range(out.shape[0]):
@@ -96,7 +97,7 @@ def mass_times(node_w, me, lm_dofs, lm_values, x, out):
         out[lm_dofs[q]] += lm_values[q] * x[lm_dofs[q]]
 
 
-@njit(cache=True)
+@step_piece
 def _rail_geometry(x, x_start, element_length, n_nodes, node_w, dofs, values, slopes):
     """Hermite weights of the rail deflection (and slope) at x; returns the first DOF."""
     e, xi = rail_element(x, x_start, element_length, n_nodes)
@@ -224,6 +225,9 @@ class _Work(NamedTuple):
     work_t: np.ndarray
     work_v: np.ndarray
     counter: np.ndarray
+    zero_element: np.ndarray  # (4, 4) zeros: a rail element without stiffness or damping (energy terms)
+    zero_springs: np.ndarray  # (n_springs,) zeros
+    zero_ground: np.ndarray  # (n_grounded,) zeros
 
 
 @njit(cache=True)
@@ -235,10 +239,11 @@ def allocate(track, wheels, nt, nv):
                  np.empty(nv), np.empty(nv), np.zeros((nw, win)), np.zeros((nw, win)), np.zeros(nw, dtype=np.int64),
                  np.zeros(nw, dtype=np.int64), np.empty((nw, 4), dtype=np.int64), np.empty((nw, 4)),
                  np.empty((nw, 4)), np.empty(nw), np.zeros((nw, nw)), np.zeros((nw, nw)), np.empty(nw),
-                 np.empty(nt), np.empty(nv), np.zeros(1, dtype=np.int64))
+                 np.empty(nt), np.empty(nv), np.zeros(1, dtype=np.int64), np.zeros((4, 4)),
+                 np.zeros(track.spr_k.shape[0]), np.zeros(track.gnd_k.shape[0]))
 
 
-@njit(cache=True)
+@step_piece
 def _predict(scheme, track, vehicle, vsolve, state, w):
     """Predictors, right-hand sides and the solves without the new contact forces (steps 1–3)."""
     predict_track(scheme, state, w.up, w.vp, w.rhs)
@@ -250,7 +255,7 @@ def _predict(scheme, track, vehicle, vsolve, state, w):
     backward(vsolve.cols, vsolve.inv_d, w.yv, w.av_new, w.counter)
 
 
-@njit(cache=True)
+@step_piece
 def _contact_influence(n, scheme, speed, track, wheels, w, stats):
     """Each wheel's rail window z_j, compression δ*_j without the new forces, and A (step 4)."""
     nt = w.up.shape[0]
@@ -289,7 +294,7 @@ def _contact_influence(n, scheme, speed, track, wheels, w, stats):
     return OK
 
 
-@njit(cache=True)
+@step_piece
 def _hertz_residual(n, wheels, force, w):
     """Residual g = f − p(δ) and Jacobian J = I + p′ A of the Hertz forces (banded by wheels.band)."""
     nw = force.shape[0]
@@ -314,7 +319,7 @@ def _hertz_residual(n, wheels, force, w):
         w.jac[i, i] += 1.0
 
 
-@njit(cache=True)
+@step_piece
 def _newton_update(wheels, force, w):
     """Solve J Δf = −g (banded, no pivoting: the leading minors of I + D A are positive); f += Δf.
 
@@ -346,7 +351,7 @@ def _newton_update(wheels, force, w):
     return step_max, worst
 
 
-@njit(cache=True)
+@step_piece
 def _newton(n, controls, wheels, force, w, stats):
     """Newton on the Hertz forces of step n + 1 to ``controls.tolerance``·P (step 5)."""
     it = 0
@@ -361,7 +366,7 @@ def _newton(n, controls, wheels, force, w, stats):
     return newton_failed(n + 1, it, worst, stats)
 
 
-@njit(cache=True)
+@step_piece
 def _correct(scheme, track, vehicle, vsolve, wheels, state, w):
     """The contact forces' part of the solves, the backward substitution and the updates (step 6)."""
     oaf = scheme.oaf
@@ -378,14 +383,14 @@ def _correct(scheme, track, vehicle, vsolve, wheels, state, w):
     finish_step(scheme, vehicle, state, w.up, w.vp, w.uvp, w.vvp, w.av_new, w.work_t, w.work_v)
 
 
-@njit(cache=True)
+@step_piece
 def _energy_rates(scheme, speed, n, track, vehicle, wheels, state, w, out):
     """Dissipation vᵀCv and the contact power at step n + 1, integrated in ``energy_state``."""
     nt = state.ut.shape[0]
     for k in range(nt):
         w.work_t[k] = 0.0
-    internal_forces(track.node_w, np.zeros_like(track.rail_k), track.rail_c, track.rail_damped, track.spr_a,
-                    track.spr_b, np.zeros_like(track.spr_k), track.spr_c, track.gnd_a, np.zeros_like(track.gnd_k),
+    internal_forces(track.node_w, w.zero_element, track.rail_c, track.rail_damped, track.spr_a,
+                    track.spr_b, w.zero_springs, track.spr_c, track.gnd_a, w.zero_ground,
                     track.gnd_c, state.vt, state.vt, w.work_t, 1.0)
     dis = dot(state.vt, 0, w.work_t, 0, nt) + quadratic(vehicle.c_ptr, vehicle.c_idx, vehicle.c_val, state.vv)
     power = 0.0
@@ -403,7 +408,7 @@ def _energy_rates(scheme, speed, n, track, vehicle, wheels, state, w, out):
     accumulate_energy(out.energy_state, scheme.dt, dis, power, 0.0)
 
 
-@njit(cache=True)
+@step_piece
 def _record_energy(row, track, vehicle, wheels, state, w, out):
     """Kinetic, strain (with the vehicle's preloads) and Hertz energy into output row ``row``."""
     nt = state.ut.shape[0]
@@ -411,8 +416,8 @@ def _record_energy(row, track, vehicle, wheels, state, w, out):
     kinetic = 0.5 * dot(state.vt, 0, w.work_t, 0, nt)
     for k in range(nt):
         w.work_t[k] = 0.0
-    internal_forces(track.node_w, track.rail_k, np.zeros_like(track.rail_c), False, track.spr_a, track.spr_b,
-                    track.spr_k, np.zeros_like(track.spr_c), track.gnd_a, track.gnd_k, np.zeros_like(track.gnd_c),
+    internal_forces(track.node_w, track.rail_k, w.zero_element, False, track.spr_a, track.spr_b,
+                    track.spr_k, w.zero_springs, track.gnd_a, track.gnd_k, w.zero_ground,
                     state.ut, state.ut, w.work_t, 1.0)
     strain = 0.5 * dot(state.ut, 0, w.work_t, 0, nt)
     hertz = 0.0
@@ -425,7 +430,7 @@ def _record_energy(row, track, vehicle, wheels, state, w, out):
     store_energy(row, out, vehicle, state, kinetic, strain, hertz)
 
 
-@njit(cache=True)
+@step_piece
 def step(n, scheme, controls, track, vehicle, vsolve, wheels, state, w, stats):
     """Advance the coupled vertical system from step n to n + 1; returns the status code.
 
@@ -443,7 +448,7 @@ def step(n, scheme, controls, track, vehicle, vsolve, wheels, state, w, stats):
     return status
 
 
-@njit(cache=True)
+@step_piece
 def record_forces(row, energy, track, vehicle, wheels, state, w, out):
     """Output row ``row``: the forces (``out.force`` (n_out, n_w, 1)) and the energies.
 

@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 
 from tbtss_core.dynamics.banded import backward_rows_any, forward_any
+from tbtss_core.dynamics.compiled import step_piece
 from tbtss_core.dynamics.kernel import (
     NON_FINITE,
     OK,
@@ -60,7 +61,7 @@ from tbtss_core.model.creep import wheel_forces
 SQRT_HALF = 0.7071067811865476
 
 
-@njit(cache=True)
+@step_piece
 def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damped, s1_i, s1_k, s1_c,
                        s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, u, v, out, scale):
     """out += scale·(K u + C v) of the 3D track, element by element.
@@ -127,7 +128,7 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
         out[i3] += f * c3
 
 
-@njit(cache=True)
+@step_piece
 def mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, out):
     """out = M x of the 3D track (consistent rail masses, lumped sleepers and blocks)."""
     for k in range(out.shape[0]):
@@ -147,7 +148,7 @@ def mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, ou
         out[lm_dofs[q]] += lm_values[q] * x[lm_dofs[q]]
 
 
-@njit(cache=True)
+@step_piece
 def _shape(xi, le, h, hs, lin, dlin):
     """Hermite values h and slopes hs of (w_a, θ_a, w_b, θ_b); linear lin, dlin for the roll."""
     hermite(xi, le, h, hs)
@@ -157,7 +158,7 @@ def _shape(xi, le, h, hs, lin, dlin):
     dlin[1] = 1.0 / le
 
 
-@njit(cache=True)
+@step_piece
 def _load_vectors(k, e, sv_w, sl_v, a_w, offsets, h, lin, head, dofs, wts):
     """System-local DOFs and weights of the four rail load vectors of wheelset k on element e.
 
@@ -214,7 +215,7 @@ def _load_vectors(k, e, sv_w, sl_v, a_w, offsets, h, lin, head, dofs, wts):
     wts[k, 3, 5] = -head * lin[1]
 
 
-@njit(cache=True)
+@step_piece
 def _apply(dofs, wts, x, off):
     s = 0.0
     for m in range(6):
@@ -224,7 +225,7 @@ def _apply(dofs, wts, x, off):
     return s
 
 
-@njit(cache=True)
+@step_piece
 def _observe(j, side, b0, r0, kap, t0, lam, speed, zi, yi, uw, vw, rail, o):
     """The five kinematic quantities of wheel j from its wheelset's DOFs and its rail.
 
@@ -243,7 +244,7 @@ def _observe(j, side, b0, r0, kap, t0, lam, speed, zi, yi, uw, vw, rail, o):
     o[4] = vw[4] / speed - kap / r0 * dy
 
 
-@njit(cache=True)
+@step_piece
 def _generalised(side, b0, r0, f, q):
     """Add the generalised forces on (x, y, z, rx, rz) of one wheel's F = (N, Fx, H, Mz) to q."""
     q[0] += f[1]
@@ -253,7 +254,7 @@ def _generalised(side, b0, r0, f, q):
     q[4] += -side * b0 * f[1] + f[3]
 
 
-@njit(cache=True)
+@step_piece
 def _lu_factor(a, piv, n):
     """LU with partial pivoting in place (a ← L\\U, unit L below the diagonal; piv the row swaps)."""
     for k in range(n):
@@ -277,7 +278,7 @@ def _lu_factor(a, piv, n):
                     a[i, j] -= fac * a[k, j]
 
 
-@njit(cache=True)
+@step_piece
 def _lu_solve(a, piv, b, n):
     """Solve with the factors of :func:`_lu_factor` (b ← x)."""
     for k in range(n):
@@ -453,6 +454,7 @@ class _Work3D(NamedTuple):
     lu: np.ndarray
     piv: np.ndarray
     tmp: tuple  # small scratch vectors (_scratch)
+    zeros: tuple  # zeros shaped as beam_k, beam_c, tors_k, tors_c, s1_k, s1_c, s2_k, s2_c, s4_k, s4_c (energy terms)
 
 
 @njit(cache=True)
@@ -477,10 +479,14 @@ def _allocate_3d(track, wheels, nt, nv):
                    np.zeros((nws, 4, 2)), np.zeros((nws, 2 * wb + 1, 6)), np.zeros((nws, 5)), np.zeros((nws, 5)),
                    np.zeros((nws, 5)), np.zeros((nws, 5)), np.zeros((nws, 4)), np.zeros((nws, 4)), np.zeros((nw, 5)),
                    np.zeros((nw, 4, 5)), np.zeros((nw, 4)), np.zeros(nw * 4), np.zeros((nws, 10, 8)),
-                   np.zeros((nws, 8, 8)), np.zeros((nws, 8), dtype=np.int64), _scratch())
+                   np.zeros((nws, 8, 8)), np.zeros((nws, 8), dtype=np.int64), _scratch(),
+                   (np.zeros_like(track.beam_k), np.zeros_like(track.beam_c), np.zeros_like(track.tors_k),
+                    np.zeros_like(track.tors_c), np.zeros_like(track.s1_k), np.zeros_like(track.s1_c),
+                    np.zeros_like(track.s2_k), np.zeros_like(track.s2_c), np.zeros_like(track.s4_k),
+                    np.zeros_like(track.s4_c)))
 
 
-@njit(cache=True)
+@step_piece
 def _system(track, vec):
     """(rows, inv_d, offset, size) of the system that rail load vector ``vec`` acts in."""
     o = track.offsets
@@ -491,7 +497,7 @@ def _system(track, vec):
     return track.rows2, track.inv2, o[2], o[3] - o[2]
 
 
-@njit(cache=True)
+@step_piece
 def _predict_3d(scheme, track, vehicle, cars, state, w):
     """Predictors, right-hand sides and the solves without the new contact forces (steps 1–3)."""
     t = track
@@ -514,7 +520,7 @@ def _predict_3d(scheme, track, vehicle, cars, state, w):
             w.av_new[d0 + i] = s
 
 
-@njit(cache=True)
+@step_piece
 def _rail_slopes(k, hs, dlin, head, slp):
     """x-derivatives of wheelset k's four load vectors (energy only)."""
     for vec in range(4):
@@ -528,7 +534,7 @@ def _rail_slopes(k, hs, dlin, head, slp):
     slp[k, 3, 5] = -head * dlin[1]
 
 
-@njit(cache=True)
+@step_piece
 def _rail_windows(n, scheme, speed, energy, track, wheels, w):
     """Each wheelset's rail load vectors, their truncated substitutions and the predicted rail (step 4)."""
     h, hs, lin, dlin = w.tmp[0], w.tmp[1], w.tmp[2], w.tmp[3]
@@ -558,7 +564,7 @@ def _rail_windows(n, scheme, speed, energy, track, wheels, w):
             w.vws[k, m] = w.vvp[d] + scheme.gdt * w.av_new[d]
 
 
-@njit(cache=True)
+@step_piece
 def _influence(wheels, w):
     """Influence of the wheelsets' rail loads on each other, bᵢᵀS⁻¹bₖ in each system (symmetric)."""
     nws = wheels.ws_dof.shape[0]
@@ -584,7 +590,7 @@ def _influence(wheels, w):
             mirror[5] = g[5]
 
 
-@njit(cache=True)
+@step_piece
 def _system_loads(vl, vr, hl, hr, out):
     """Loads on the symmetric/antisymmetric systems from the vertical (V = −N) and lateral loads of two wheels."""
     out[0] = SQRT_HALF * (vl + vr)
@@ -593,7 +599,7 @@ def _system_loads(vl, vr, hl, hr, out):
     out[3] = SQRT_HALF * (hl + hr)
 
 
-@njit(cache=True)
+@step_piece
 def _wheelset_forces(wheels, force, k, q):
     """Generalised forces on wheelset k's (x, y, z, rx, rz) of its two wheels' F (q zeroed first)."""
     for m in range(5):
@@ -603,7 +609,7 @@ def _wheelset_forces(wheels, force, k, q):
         _generalised(wheels.side[j], wheels.b0[j], wheels.r0[j], force[j], q)
 
 
-@njit(cache=True)
+@step_piece
 def _rail_of_wheels(side, sv_u, sl_u, sl_r, aw_u, ay_u, ay_v, rail):
     """(w, y, ẏ) of a wheel's rail and of its partner's from the system quantities."""
     rail[0] = SQRT_HALF * (sv_u + side * aw_u)
@@ -614,7 +620,7 @@ def _rail_of_wheels(side, sv_u, sl_u, sl_r, aw_u, ay_u, ay_v, rail):
     rail[5] = SQRT_HALF * (-side * sl_r + ay_v)
 
 
-@njit(cache=True)
+@step_piece
 def _self_sensitivity(scheme, speed, wheels, cars, w):
     """do/dF (10 × 8) of each wheelset from its own forces, through its car and its rail."""
     cu = scheme.bdt2 * scheme.oaf
@@ -661,7 +667,7 @@ def _self_sensitivity(scheme, speed, wheels, cars, w):
                 w.sens[k, m, col] = o10[m]
 
 
-@njit(cache=True)
+@step_piece
 def _responses(cars, wheels, force, w):
     """The wheelsets' and the rails' linear response to the forces F: dq (vehicle), dsys (rail systems)."""
     nws = wheels.ws_dof.shape[0]
@@ -698,7 +704,7 @@ def _responses(cars, wheels, force, w):
         w.dsys[i, 3] = s3
 
 
-@njit(cache=True)
+@step_piece
 def _contact_residual(n, scheme, speed, cars, wheels, force, w, stats):
     """o(F) of every wheel with the complete influence, Φ(o), Φ′(o) and the residual F − Φ(o)."""
     cu = scheme.bdt2 * scheme.oaf
@@ -735,7 +741,7 @@ def _contact_residual(n, scheme, speed, cars, wheels, force, w, stats):
     return OK
 
 
-@njit(cache=True)
+@step_piece
 def _block_update(refresh, wheels, force, w):
     """One Newton update per wheelset with J = I − Φ′·D on its own 8 unknowns.
 
@@ -772,7 +778,7 @@ def _block_update(refresh, wheels, force, w):
     return step_max, worst
 
 
-@njit(cache=True)
+@step_piece
 def _newton_3d(n, scheme, controls, cars, wheels, force, w, stats):
     """Newton on the contact forces of step n + 1 to ``controls.tolerance``·P (step 5)."""
     it = 0
@@ -793,7 +799,7 @@ def _newton_3d(n, scheme, controls, cars, wheels, force, w, stats):
     return newton_failed(n + 1, it, worst, stats)
 
 
-@njit(cache=True)
+@step_piece
 def _correct_3d(scheme, track, vehicle, cars, wheels, state, w):
     """The contact forces' part of the solves, the backward substitutions and the updates (step 6)."""
     oaf = scheme.oaf
@@ -823,16 +829,17 @@ def _correct_3d(scheme, track, vehicle, cars, wheels, state, w):
     finish_step(scheme, vehicle, state, w.up, w.vp, w.uvp, w.vvp, w.av_new, w.work_t, w.work_v)
 
 
-@njit(cache=True)
+@step_piece
 def _energy_rates_3d(scheme, speed, n, track, vehicle, wheels, state, w, out):
     """Dissipation vᵀCv, the contact power (traction and creep) and the creep power at step n + 1."""
     t = track
     nt = state.ut.shape[0]
     for k in range(nt):
         w.work_t[k] = 0.0
-    internal_forces_3d(t.beam_dof0, np.zeros_like(t.beam_k), t.beam_c, t.tors_dof, np.zeros_like(t.tors_k), t.tors_c,
-                       t.rail_damped, t.s1_i, np.zeros_like(t.s1_k), t.s1_c, t.s2_a, t.s2_b, t.s2_ca, t.s2_cb,
-                       np.zeros_like(t.s2_k), t.s2_c, t.s4_i, t.s4_coef, np.zeros_like(t.s4_k), t.s4_c, state.vt,
+    z = w.zeros
+    internal_forces_3d(t.beam_dof0, z[0], t.beam_c, t.tors_dof, z[2], t.tors_c,
+                       t.rail_damped, t.s1_i, z[4], t.s1_c, t.s2_a, t.s2_b, t.s2_ca, t.s2_cb,
+                       z[6], t.s2_c, t.s4_i, t.s4_coef, z[8], t.s4_c, state.vt,
                        state.vt, w.work_t, 1.0)
     dis = dot(state.vt, 0, w.work_t, 0, nt) + quadratic(vehicle.c_ptr, vehicle.c_idx, vehicle.c_val, state.vv)
     ds, dl = w.tmp[15], w.tmp[14]
@@ -865,7 +872,7 @@ def _energy_rates_3d(scheme, speed, n, track, vehicle, wheels, state, w, out):
     accumulate_energy(out.energy_state, scheme.dt, dis, power, creep_power)
 
 
-@njit(cache=True)
+@step_piece
 def _record_energy_3d(row, track, vehicle, wheels, state, w, out):
     """Kinetic, strain (with the vehicle's preloads) and contact potential into output row ``row``."""
     t = track
@@ -874,9 +881,10 @@ def _record_energy_3d(row, track, vehicle, wheels, state, w, out):
     kinetic = 0.5 * dot(state.vt, 0, w.work_t, 0, nt)
     for k in range(nt):
         w.work_t[k] = 0.0
-    internal_forces_3d(t.beam_dof0, t.beam_k, np.zeros_like(t.beam_c), t.tors_dof, t.tors_k, np.zeros_like(t.tors_c),
-                       False, t.s1_i, t.s1_k, np.zeros_like(t.s1_c), t.s2_a, t.s2_b, t.s2_ca, t.s2_cb, t.s2_k,
-                       np.zeros_like(t.s2_c), t.s4_i, t.s4_coef, t.s4_k, np.zeros_like(t.s4_c), state.ut, state.ut,
+    z = w.zeros
+    internal_forces_3d(t.beam_dof0, t.beam_k, z[1], t.tors_dof, t.tors_k, z[3],
+                       False, t.s1_i, t.s1_k, z[5], t.s2_a, t.s2_b, t.s2_ca, t.s2_cb, t.s2_k,
+                       z[7], t.s4_i, t.s4_coef, t.s4_k, z[9], state.ut, state.ut,
                        w.work_t, 1.0)
     strain = 0.5 * dot(state.ut, 0, w.work_t, 0, nt)
     hertz = 0.0
@@ -886,7 +894,7 @@ def _record_energy_3d(row, track, vehicle, wheels, state, w, out):
     store_energy(row, out, vehicle, state, kinetic, strain, hertz)
 
 
-@njit(cache=True)
+@step_piece
 def step(n, scheme, controls, track, vehicle, cars, wheels, state, w, stats):
     """Advance the coupled 3D system from step n to n + 1; returns the status code.
 
@@ -905,7 +913,7 @@ def step(n, scheme, controls, track, vehicle, cars, wheels, state, w, stats):
     return status
 
 
-@njit(cache=True)
+@step_piece
 def record_forces(row, energy, track, vehicle, wheels, state, w, out):
     """Output row ``row``: N and the outward lateral force s·H (``out.force``
     (n_out, n_w, 2)), and the energies.

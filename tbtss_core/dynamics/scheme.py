@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from numba import njit
+from tbtss_core.dynamics.compiled import step_piece
 
 
 class Scheme(NamedTuple):
@@ -71,7 +71,7 @@ def effective_matrix(scheme: Scheme, mass, damping, stiffness):
     return (1 - scheme.alpha_m) * mass + scheme.oaf * (scheme.gdt * damping + scheme.bdt2 * stiffness)
 
 
-@njit(cache=True)
+@step_piece
 def predict(scheme, u, v, a, up, vp):
     """The predictors ũ = u + Δt v + Δt²(½ − β) a and ṽ = v + Δt(1 − γ) a (written to up, vp)."""
     dt = scheme.dt
@@ -82,7 +82,7 @@ def predict(scheme, u, v, a, up, vp):
         vp[k] = v[k] + c2 * a[k]
 
 
-@njit(cache=True)
+@step_piece
 def history_rhs(scheme, e, ma, rhs):
     """rhs = α_f e_n − α_m M a_n (zero for Newmark): the history part of the right-hand side."""
     if scheme.generalised:
@@ -95,7 +95,7 @@ def history_rhs(scheme, e, ma, rhs):
             rhs[k] = 0.0
 
 
-@njit(cache=True)
+@step_piece
 def add_history(scheme, e, ma, rhs):
     """rhs += α_f e_n − α_m M a_n (generalised schemes only)."""
     if scheme.generalised:
@@ -105,7 +105,7 @@ def add_history(scheme, e, ma, rhs):
             rhs[k] += af * e[k] - am * ma[k]
 
 
-@njit(cache=True)
+@step_piece
 def correct(scheme, up, vp, a, u, v):
     """The correctors u = ũ + βΔt² a_{n+1}, v = ṽ + γΔt a_{n+1}."""
     bdt2 = scheme.bdt2
@@ -115,7 +115,7 @@ def correct(scheme, up, vp, a, u, v):
         v[k] = vp[k] + gdt * a[k]
 
 
-@njit(cache=True)
+@step_piece
 def carry_balance(scheme, ma_new, e, ma):
     """Advance e and M a: (1 − α_m) M a_{n+1} + α_m M a_n = (1 − α_f) e_{n+1} + α_f e_n.
 
