@@ -23,6 +23,7 @@ import numpy as np
 import xarray as xr
 
 from workers import graph, lifecycle, runner, store
+from workers.location import store_location
 from workers.study_spec import StudySpec, response_units, sweep_field_units, validate_spec
 
 #: The folder of a sweep's child studies, inside the parent's root.
@@ -32,7 +33,7 @@ _CANCEL_FILE = "cancel"
 
 def children_dir(path: Path) -> Path:
     """``<id>.zarr/sweep_values``: the store folder of a sweep's child studies."""
-    return Path(path) / CHILDREN
+    return store_location(path) / CHILDREN
 
 
 def child_id(study_id: str, k: int) -> str:

@@ -107,7 +107,7 @@ def zone_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = Tru
     from workers.analysis import _completed, _done, _finish, _gate
     from workers.limits import _histories, _window_slice
 
-    path, spec, started = Path(ctx.path), ctx.spec, time.perf_counter()
+    path, spec, started = ctx.location, ctx.spec, time.perf_counter()
     if skip_done and _done(path, "zones", index):
         return {"stage": "zones", "index": index, "skipped": "done"}
     reason = _gate(ctx, path, ("points",))
