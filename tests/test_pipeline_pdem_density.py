@@ -46,3 +46,21 @@ def test_quantile_levels_outside_zero_one_are_a_spec_error(small_study):
     with pytest.raises(SpecError, match=r"pdem\.quantiles\[1\]"):
         validate_spec(small_study(analysis="pdem", random_parameters=PAD, design={"method": "glp", "n": 7},
                                   pdem={"quantiles": [0.5, 1.2]}))
+
+
+def test_gf_design_study_stores_and_summarises_its_gf_discrepancy(small_study, small_rail, tmp_path):
+    """design.method: gf (issue 13 item 3): the stored points are the relocated set, and the summary names
+    the design's GF-discrepancy (1/(2n) with equal probabilities before the moments are matched)."""
+    from tbtss_core.probability import RandomParameters, sample_points
+
+    data = small_study(analysis="pdem", random_parameters=PAD, design={"method": "gf", "gf_base": "gp", "n": 6})
+    outcome = runner.run_in_process(data, tmp_path)
+    assert outcome.status == "completed"
+    points = xr.open_zarr(outcome.path, group="points", consolidated=False).load()
+    expected = sample_points(RandomParameters(**PAD), 6, 1, "gf", gf_base="gp")
+    np.testing.assert_allclose(points.theta.values[:, 0], expected.theta[:, 0], rtol=1e-12)
+    design = runner.read_summary(tmp_path, outcome.study_id)["design"]
+    assert design["method"] == "gf" and design["gf_base"] == "gp"
+    assert design["gf_discrepancy"] == pytest.approx(expected.gf_discrepancy)
+    assert design["gf_discrepancy_before_moments"] == pytest.approx(1 / 12)
+    assert design["gf_discrepancy_base"] > design["gf_discrepancy_before_moments"]

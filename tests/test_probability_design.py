@@ -194,12 +194,15 @@ def test_voronoi_cells_are_taken_in_the_marginal_space():
     exact = np.diff(np.concatenate([[0.0], marginal.cdf(mid), [1.0]]))
     se = np.sqrt(exact * (1 - exact) / m)
     assert np.all(np.abs(points.probability - exact) <= 4.5 * se)
+    # in one dimension the cells are computed exactly, not counted
+    assert points.details["voronoi_exact"] is True
+    np.testing.assert_allclose(points.probability, exact, rtol=0, atol=1e-14)
     # the standard-normal-space cells differ from them by many standard errors
     y = points.standard_normal[:, 0]
     normal_cells = np.diff(np.concatenate([[0.0], scipy_stats.norm.cdf(0.5 * (y[1:] + y[:-1])), [1.0]]))
     assert np.max(np.abs(normal_cells - exact) / se) > 8
     # and for a normal marginal the marginal space is the standard-normal space: the same counts
-    normal = RandomParameters(random=["k_pc"], k_pc={"mean": 80e6, "std": 8e6, "shared": True})
-    a = sample_points(normal, 12, seed=4, method="grid", probabilities="voronoi", voronoi_samples=20_000)
+    normal = RandomParameters(random=["k_pc"], k_pc={"mean": 80e6, "std": 8e6})
+    a = sample_points(normal, 12, seed=4, method="halton", probabilities="voronoi", voronoi_samples=20_000)
     b = voronoi_probabilities(a.standard_normal, 20_000, seed=[4, 1])
     np.testing.assert_array_equal(a.probability, b)

@@ -30,7 +30,6 @@ from tbtss_core.probability import (
     extreme_value_distribution,
     mcs_statistics,
     peak_abs,
-    sample_points,
     solve_gdee,
 )
 from workers import labels, store
@@ -151,10 +150,8 @@ def _finish(path: Path, stage: str, index: int, started: float, **extra: Any) ->
 @lru_cache(maxsize=4)
 def _design_coordinates_of(spec_json: str) -> np.ndarray:
     spec = StudySpec.model_validate_json(spec_json)
-    d = spec.design
     # the design stage's own call (workers/graph.py point_groups), so the points are the same ones
-    points = sample_points(spec.random_parameters, d.n, d.seed, d.method, d.probabilities, gp_prime=d.gp_prime,
-                           voronoi_samples=d.voronoi_samples, gf_rearrangement=d.gf_rearrangement)
+    points = spec.design.point_set(spec.random_parameters)
     return special.ndtr(points.standard_normal)
 
 

@@ -81,8 +81,7 @@ def point_groups(spec: StudySpec) -> list[PointGroup]:
     rp = random_inputs.design_parameters(spec)
     if spec.analysis in ("pdem", "verification"):
         d = spec.design
-        points = sample_points(rp, d.n, d.seed, d.method, d.probabilities, gp_prime=d.gp_prime,
-                               voronoi_samples=d.voronoi_samples, gf_rearrangement=d.gf_rearrangement)
+        points = d.point_set(rp)
         groups.append(_from_point_set("points", points, full_rate=True))
     if spec.analysis in ("mcs", "verification"):
         samples = sample_points(rp, spec.mcs.n_samples, spec.mcs.seed, "random", "equal")
@@ -465,7 +464,7 @@ def summary_task(ctx: StudyContext, *_after: Any) -> dict[str, Any]:
                          "stored probabilities are unchanged)")
     summary: dict[str, Any] = {
         "study_id": ctx.study_id, "name": spec.name, "analysis": spec.analysis, "run_token": ctx.run_token,
-        **facts, "missing_probability": missing, "notes": notes,
+        **facts, "missing_probability": missing, "notes": notes, **_design_summary(path),
         "failed_points": store.read_failures(path), "zone_passage": list(spec.zone_passage()),
     }
     if lifecycle.outcome_of(facts)[0] == lifecycle.Status.COMPLETED:   # the statistics are due
@@ -476,6 +475,19 @@ def summary_task(ctx: StudyContext, *_after: Any) -> dict[str, Any]:
         summary.update(limit_stage.summarise(path, spec))
     store.update_attrs(path, summary=store.json_attr(summary), failed_points=store.json_attr(summary["failed_points"]))
     return summary
+
+
+def _design_summary(path: Path) -> dict[str, Any]:
+    """The point design's method and discrepancies (the ``points`` group's attributes), for the summary."""
+    if not store.has_group(path, "points"):
+        return {}
+    attrs = store.open_group(path, "points").attrs
+    if "gf_discrepancy" not in attrs:
+        return {}
+    details = json.loads(attrs["details"]) if isinstance(attrs.get("details"), str) else {}
+    return {"design": {"method": attrs.get("method"), "probabilities": attrs.get("probabilities"),
+                       "gf_discrepancy": float(attrs["gf_discrepancy"]),
+                       **{k: v for k, v in details.items() if k.startswith("gf_")}}}
 
 
 # --------------------------------------------------------------------------- submission

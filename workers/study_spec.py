@@ -48,7 +48,7 @@ from tbtss_core.names import (  # noqa: F401  (re-exported: the workers' and the
     parse_response,
     response_units,
 )
-from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters
+from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters, sample_points
 from tbtss_core.probability.design import DesignMethod
 from tbtss_core.probability.kernel_density import DEFAULT_WIDTH_FACTOR
 from tbtss_core.probability.pdem import DEFAULT_CELLS_PER_STD, Density, Limiter, Stepping
@@ -139,7 +139,8 @@ class PointDesignSpec(BaseModel):
 
     model_config = _STRICT
 
-    method: DesignMethod = Field("glp", description="Point set: gp, glp, sobol, halton, random, grid.")
+    method: DesignMethod = Field("glp", description="Point set: gp, glp, sobol, halton, random, grid, or gf (the "
+                                 "GF-discrepancy-minimising relocation of gf_base; docs/probability.md §2).")
     n: int = Field(..., ge=2, le=100_000, description="Number of points (a power of 2 for sobol; a prime for glp is best).")
     seed: int = Field(1, ge=0, le=MAX_SEED, description="Seed of the design (and of the Voronoi auxiliary sample).")
     probabilities: Literal["equal", "voronoi"] = Field("equal", description="Assigned probabilities P_q.")
@@ -147,6 +148,18 @@ class PointDesignSpec(BaseModel):
                                  description="Auxiliary sample size of the Voronoi probabilities.")
     gp_prime: int = Field(2, ge=2, le=100_000, description="Prime Y of the gp set (Eq. 16).")
     gf_rearrangement: bool = Field(False, description="GF-discrepancy rearrangement of the marginals (parameters.md §6.2).")
+    gf_base: Literal["glp", "gp", "sobol", "halton", "random"] = Field(
+        "glp", description="Base set of the gf method (relocated through the marginals' weighted CDFs).")
+    gf_rounds: int = Field(2, ge=1, le=10, description="Relocation rounds of the gf method with Voronoi probabilities.")
+    gf_match_moments: bool = Field(True, description="gf method: each marginal's weighted mean and variance made "
+                                   "exact in the standard-normal space after the relocation.")
+
+    def point_set(self, random_parameters: RandomParameters):
+        """The design's ``PointSet`` (``tbtss_core.probability.sample_points`` with these settings)."""
+        return sample_points(random_parameters, self.n, self.seed, self.method, self.probabilities,
+                             gp_prime=self.gp_prime, voronoi_samples=self.voronoi_samples,
+                             gf_rearrangement=self.gf_rearrangement, gf_base=self.gf_base, gf_rounds=self.gf_rounds,
+                             gf_match_moments=self.gf_match_moments)
 
 
 class MonteCarloSpec(BaseModel):

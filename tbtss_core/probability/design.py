@@ -11,7 +11,10 @@ sets (parameters.md §6.3):
 - ``sobol``: scrambled Sobol (scipy.stats.qmc), n must be a power of 2;
 - ``halton``: scrambled Halton (scipy.stats.qmc);
 - ``random``: i.i.d. uniform (plain Monte Carlo);
-- ``grid``: the centred 1-D grid χ_q = (q − ½)/n, for a single random variable.
+- ``grid``: the centred 1-D grid χ_q = (q − ½)/n, for a single random variable;
+- ``gf``: a GF-discrepancy-minimising set (Chen, Yang & Li 2016): a base set (``gf_base``, default
+  the GLP lattice) relocated through the marginals' P-weighted empirical CDFs
+  (:func:`gf_point_set`).
 
 The unit points are mapped to physical values by :meth:`RandomParameters.transform` (Eq. 17–18).
 """
@@ -28,12 +31,20 @@ from scipy import special
 from scipy.stats import qmc
 
 from .discrepancy import _squared_centered_discrepancy, gf_discrepancy, squared_centered_discrepancy
-from .probabilities import gf_rearrange, marginal_space, voronoi_probabilities
+from .probabilities import (
+    dimension_marginals,
+    exact_cell_probabilities_1d,
+    gf_rearrange,
+    marginal_space,
+    voronoi_probabilities,
+)
 from .random_parameters import RandomParameters
 
-DesignMethod = Literal["gp", "glp", "sobol", "halton", "random", "grid"]
+DesignMethod = Literal["gp", "glp", "sobol", "halton", "random", "grid", "gf"]
 ProbabilityMethod = Literal["equal", "voronoi"]
-DESIGN_METHODS: tuple[str, ...] = ("gp", "glp", "sobol", "halton", "random", "grid")
+DESIGN_METHODS: tuple[str, ...] = ("gp", "glp", "sobol", "halton", "random", "grid", "gf")
+#: Base sets a GF-discrepancy set may start from.
+GF_BASES: tuple[str, ...] = ("glp", "gp", "sobol", "halton", "random")
 
 # Machine-epsilon clip so that Φ⁻¹ stays finite for any generator's output.
 _UNIT_EPS = 2.0**-53
@@ -257,6 +268,9 @@ def sample_points(
     gp_prime: int = 2,
     voronoi_samples: int = 1_000_000,
     gf_rearrangement: bool = False,
+    gf_base: str = "glp",
+    gf_rounds: int = 2,
+    gf_match_moments: bool = True,
 ) -> PointSet:
     """Representative points of the random parameters and their assigned probabilities.
 
@@ -268,8 +282,9 @@ def sample_points(
         Number of points (a power of 2 for 'sobol').
     seed : int
         Seed of the scrambled/random designs and of the Voronoi auxiliary sample (recorded).
-    method : {'gp', 'glp', 'sobol', 'halton', 'random', 'grid'}
-        Unit-hypercube design; 'grid' only for a single random variable.
+    method : {'gp', 'glp', 'sobol', 'halton', 'random', 'grid', 'gf'}
+        Unit-hypercube design; 'grid' only for a single random variable; 'gf' the
+        GF-discrepancy-minimising relocation of ``gf_base`` (:func:`gf_point_set`).
     probabilities : {'equal', 'voronoi'}
         P_q = 1/n, or Voronoi-cell probabilities, the cells taken in each coordinate's own
         marginal space (standardised; for normal marginals the independent standard-normal space).
@@ -280,6 +295,14 @@ def sample_points(
     gf_rearrangement : bool
         Rearrange the marginals with the P-weighted empirical CDF (parameters.md §6.2) after the
         probabilities are assigned; the probabilities are kept.
+    gf_base : {'glp', 'gp', 'sobol', 'halton', 'random'}
+        The set a 'gf' design starts from.
+    gf_rounds : int
+        Relocation rounds of a 'gf' design with Voronoi probabilities (each: cell probabilities, then
+        the P-weighted relocation); with equal probabilities one relocation is the minimum.
+    gf_match_moments : bool
+        Standardise each coordinate of a 'gf' set in the standard-normal space after the relocation, so
+        that its P-weighted mean and variance are exactly 0 and 1 (:func:`gf_point_set`).
 
     Returns
     -------
@@ -292,18 +315,23 @@ def sample_points(
     if probabilities not in ("equal", "voronoi"):
         raise ValueError(f"probabilities: expected 'equal' or 'voronoi' (got {probabilities!r})")
     s = random_parameters.dimension
-    u, details = unit_points(method, n, s, int(seed), gp_prime=gp_prime)
-    y = special.ndtri(u)
     factor = random_parameters.cholesky_factor()
-    z = y @ factor
-    if probabilities == "equal":
-        probability = np.full(n, 1.0 / n)
+    if method == "gf":
+        if gf_base not in GF_BASES:
+            raise ValueError(f"gf_base: expected one of {GF_BASES} (got {gf_base!r})")
+        u, details = unit_points(gf_base, n, s, int(seed), gp_prime=gp_prime)
+        details["gf_base"] = gf_base
     else:
-        voronoi_seed = [int(seed), 1]
-        # Cells in each coordinate's own marginal space (the physical cells; normal: y itself).
-        probability = voronoi_probabilities(y, voronoi_samples, seed=voronoi_seed,
-                                            to_space=marginal_space(random_parameters))
-        details.update(voronoi_samples=int(voronoi_samples), voronoi_seed=voronoi_seed, voronoi_space="marginal")
+        u, details = unit_points(method, n, s, int(seed), gp_prime=gp_prime)
+    y = special.ndtri(u)
+    z = y @ factor
+    assign = _probability_assignment(random_parameters, probabilities, int(seed), voronoi_samples, details)
+    if method == "gf":
+        z, probability = gf_point_set(z, factor, assign, probabilities, gf_rounds, details,
+                                      match_moments=gf_match_moments)
+        y = np.linalg.solve(factor.T, z.T).T
+    else:
+        probability = assign(y, z)
     if gf_rearrangement:
         z = gf_rearrange(z, probability)
         y = np.linalg.solve(factor.T, z.T).T
@@ -316,10 +344,103 @@ def sample_points(
         parameter_units=random_parameters.parameter_units,
         method=method,
         seed=int(seed),
-        gf_discrepancy=gf_discrepancy(special.ndtr(z), probability),
+        gf_discrepancy=float(gf_discrepancy(special.ndtr(z), probability)),
         unit_points=u,
         standard_normal=y,
         random_parameters=random_parameters,
         probabilities=probabilities,
         details=details,
     )
+
+
+def _probability_assignment(random_parameters: RandomParameters, probabilities: str, seed: int,
+                            voronoi_samples: int, details: dict[str, Any]):
+    """The function (y, z) → P_q of a design: equal, or Voronoi cells in each marginal's space.
+
+    In one dimension the cells are computed exactly (the marginal's mass between the midpoints of
+    neighbouring physical values); otherwise by nearest-point counting of ``voronoi_samples``
+    auxiliary standard normals. ``details`` records which.
+    """
+    if probabilities == "equal":
+        return lambda y, z: np.full(y.shape[0], 1.0 / y.shape[0])
+    voronoi_seed = [seed, 1]
+    if random_parameters.dimension == 1:
+        marginal = dimension_marginals(random_parameters)[0]
+        details.update(voronoi_samples=0, voronoi_space="marginal", voronoi_exact=True)
+        return lambda y, z: exact_cell_probabilities_1d(random_parameters.to_physical(z)[:, 0], marginal)
+    details.update(voronoi_samples=int(voronoi_samples), voronoi_seed=voronoi_seed, voronoi_space="marginal")
+    to_space = marginal_space(random_parameters)
+    return lambda y, z: voronoi_probabilities(y, voronoi_samples, seed=voronoi_seed, to_space=to_space)
+
+
+def gf_point_set(correlated_normal: np.ndarray, factor: np.ndarray, assign, probabilities: str, rounds: int,
+                 details: dict[str, Any], *, match_moments: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """GF-discrepancy-minimising relocation of a point set (Chen, Yang & Li 2016, Struct. Safety 59).
+
+    The GF-discrepancy D_GF = max_j sup_x |F̃_j(x) − F_j(x)| (F̃_j the P-weighted empirical marginal
+    CDF) bounds the error of every marginal's integrals. For probabilities P held fixed it is smallest,
+    max_q P_q / 2, when each coordinate sits at x_new = F⁻¹(Σ_{q'} P_{q'} 1(x_{q'} ≤ x_q) − ½P_q)
+    (:func:`gf_rearrange`; the ranks, so the dependence structure, are kept); over P it is smallest
+    with equal P, 1/(2n). So:
+
+    1. every coordinate is moved to its centred rank, (r_q − ½)/n in probability (for a GLP lattice of
+       independent variables, whose every coordinate is already a permutation of the centred grid,
+       this changes nothing; correlated coordinates z = y C are mixtures and do move);
+    2. with Voronoi probabilities, ``rounds`` times: P_q of the cells of the current points, then
+       the P-weighted relocation; the final P_q are the cells of the final points (the point's
+       probability is that of the region it represents, as in the authors' GFDiscr_RPS.m);
+    3. with ``match_moments``, each coordinate is standardised in the standard-normal space,
+       z_j ← (z_j − Σ P z_j)/√(Σ P (z_j − Σ P z_j)²) (ranks and P kept). The centred ranks lose the
+       tails' variance — Φ⁻¹((q − ½)/n) has a std 0.32 % low at n = 200, 0.16 % at 400, an error any
+       response nearly linear in the variable inherits — and the scale restores it exactly, for a
+       GF-discrepancy only slightly above the minimum (``gf_discrepancy_before_moments``).
+
+    Parameters
+    ----------
+    correlated_normal : ndarray, shape (n, s)
+        The base set in the correlated standard-normal space (standard-normal marginals).
+    factor : ndarray, shape (s, s)
+        The upper Cholesky factor C (z = y @ C), to recover the independent normals y.
+    assign : callable
+        (y, z) → P (the design's assignment).
+    probabilities : {'equal', 'voronoi'}
+    rounds : int
+        Relocation rounds with Voronoi probabilities (≥ 1).
+    details : dict
+        Updated with ``gf_discrepancy_base`` (the base set with its own P), ``gf_rounds`` and the
+        GF-discrepancy after each round (``gf_discrepancy_rounds``).
+
+    Returns
+    -------
+    z : ndarray, shape (n, s)
+        Relocated points, correlated standard-normal space.
+    probability : ndarray, shape (n,)
+    """
+    if not isinstance(rounds, (int, np.integer)) or isinstance(rounds, bool) or rounds < 1:
+        raise ValueError(f"gf_rounds: must be a positive integer (got {rounds!r})")
+    z = np.asarray(correlated_normal, dtype=float)
+    n = z.shape[0]
+
+    def independent(points: np.ndarray) -> np.ndarray:
+        return np.linalg.solve(factor.T, points.T).T
+
+    equal = np.full(n, 1.0 / n)
+    base_p = assign(independent(z), z)
+    details["gf_discrepancy_base"] = float(gf_discrepancy(special.ndtr(z), base_p))
+    z = gf_rearrange(z, equal)
+    history = [float(gf_discrepancy(special.ndtr(z), equal))]
+    probability = equal
+    if probabilities == "voronoi":
+        for _ in range(int(rounds)):
+            probability = assign(independent(z), z)
+            z = gf_rearrange(z, probability)
+            probability = assign(independent(z), z)
+            history.append(float(gf_discrepancy(special.ndtr(z), probability)))
+    details.update(gf_rounds=int(rounds) if probabilities == "voronoi" else 0, gf_discrepancy_rounds=history,
+                   gf_match_moments=bool(match_moments))
+    if match_moments:
+        details["gf_discrepancy_before_moments"] = history[-1]
+        mean = probability @ z
+        z = (z - mean) / np.sqrt(probability @ (z - mean) ** 2)
+    return z, probability
+

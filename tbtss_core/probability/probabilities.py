@@ -19,33 +19,77 @@ visits most leaves (measured in docs/probability.md).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from scipy import special
+from scipy import special, stats
+
+
+def dimension_marginals(random_parameters) -> list[Any]:
+    """The marginal of each design dimension as a frozen ``scipy.stats`` distribution, length s.
+
+    A random type's dimensions carry its marginal; a random field's Karhunen–Loève terms are
+    standard normals; a random input (``RandomParameters.inputs``) its own marginal.
+    """
+    out: list[Any] = []
+    for name, block in random_parameters._slices():
+        spec = random_parameters.type_spec(name)
+        marginal = stats.norm() if spec.field is not None else spec.marginal()
+        out.extend([marginal] * (block.stop - block.start))
+    out.extend(spec.marginal() for spec in random_parameters.inputs.values())
+    return out
 
 
 def marginal_space(random_parameters) -> Callable[[np.ndarray], np.ndarray]:
     """The map from independent standard normals y (m, s) to each coordinate's own marginal space.
 
-    Coordinate i goes to (F_i⁻¹(Φ(y_i)) − μ_i)/σ_i with F_i, μ_i, σ_i the marginal of its type
-    (``RandomParameters.type_spec(type).marginal()``): for a normal marginal this is y_i itself; for a
-    lognormal, truncated-normal (or uniform) one the cells are those of the physical values, each
-    dimension on its own standard-deviation scale.
+    Coordinate i goes to (F_i⁻¹(Φ(y_i)) − μ_i)/σ_i with F_i, μ_i, σ_i the marginal of its dimension
+    (:func:`dimension_marginals`: a type's, a random input's; a random field's KL term is a standard
+    normal): for a normal marginal this is y_i itself; for a lognormal, truncated-normal or uniform
+    one the cells are those of the physical values, each dimension on its own standard-deviation scale.
     """
-    blocks = []
-    for name, block in random_parameters._slices():
-        spec = random_parameters.type_spec(name)
-        marginal = spec.marginal()
-        blocks.append((block, spec, float(marginal.mean()), float(marginal.std()), spec.distribution == "normal"))
+    columns = []
+    sources = [(random_parameters.type_spec(name), block) for name, block in random_parameters._slices()]
+    start = random_parameters.dimension - len(random_parameters.inputs)
+    sources += [(spec, slice(start + k, start + k + 1)) for k, spec in enumerate(random_parameters.inputs.values())]
+    for spec, block in sources:
+        if getattr(spec, "field", None) is None and spec.distribution != "normal":
+            marginal = spec.marginal()
+            columns.append((block, spec.from_standard_normal, float(marginal.mean()), float(marginal.std())))
 
     def to_space(y: np.ndarray) -> np.ndarray:
         out = np.array(y, dtype=float, copy=True)
-        for block, spec, mean, std, normal in blocks:
-            if not normal:
-                out[:, block] = (spec.from_standard_normal(out[:, block]) - mean) / std
+        for block, from_standard_normal, mean, std in columns:
+            out[:, block] = (from_standard_normal(out[:, block]) - mean) / std
         return out
 
     return to_space
+
+
+def exact_cell_probabilities_1d(values: np.ndarray, marginal) -> np.ndarray:
+    """Voronoi-cell probabilities of points on a line, exactly: the marginal's mass between midpoints.
+
+    In one dimension the cells in the marginal space (standardised or not) are the intervals between
+    the midpoints of neighbouring physical values, so P_q = F(m_{q+½}) − F(m_{q−½}).
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,)
+        Physical values of the points (any order; equal values share their cell equally).
+    marginal : frozen scipy.stats distribution
+
+    Returns
+    -------
+    ndarray, shape (n,), summing to 1
+    """
+    x = np.asarray(values, dtype=float)
+    order = np.argsort(x, kind="stable")
+    sorted_x = x[order]
+    edges = np.concatenate([[0.0], marginal.cdf(0.5 * (sorted_x[1:] + sorted_x[:-1])), [1.0]])
+    cells = np.diff(edges)
+    out = np.empty_like(x)
+    out[order] = cells
+    return out / out.sum()
 
 
 def voronoi_probabilities(
