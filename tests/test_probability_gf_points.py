@@ -133,3 +133,51 @@ def test_gf_points_meet_the_verification_target_with_200_points():
                 assert mean_dev < 0.005 and std_dev < 0.005, (n, probabilities, mean_dev, std_dev)
     for unmatched in (sample_points(spec, 200, 1, "gp"), sample_points(spec, 200, 1, "gf", gf_match_moments=False)):
         assert max(std_dev for _, std_dev in deviations(unmatched, reference)) > 0.005
+
+
+@pytest.mark.slow
+def test_gf_points_on_the_simulated_verification():
+    """The real thing (slow: ~200 + 48 simulations of the paper's verification run, ~5 min CPU): 200 GF
+    points against a noise-free reference — 48-node Gauss–Legendre quadrature of the normal density
+    over ±6σ of k_pc (mass outside 2e-9), each node one simulation — on the rail displacement and
+    acceleration of the bundled ``paper-verification`` example, normalised as the pipeline's comparison
+    (over the zone passage). The 40-node quadrature checks the reference itself."""
+    from tbtss_core import simulate
+    from workers import examples
+    from workers.context import layout_for
+    from workers.graph import point_fields
+    from workers.random_inputs import design_parameters
+
+    spec = examples.example_spec("paper-verification")
+    layout = layout_for(spec, full_rate=False)
+    rp = design_parameters(spec)
+    window = spec.analysis_window()
+    time = layout.display_time
+    inside = (time >= window[0]) & (time <= window[1])
+
+    def histories(theta):
+        out = []
+        for value in theta:
+            result = simulate(layout.model, point_fields(spec, "points", np.array([value])))
+            out.append([result.response(name)[inside] for name in layout.responses])
+        return np.asarray(out)  # (n, responses, nt)
+
+    def quadrature(n_nodes):
+        nodes, weights = special.roots_legendre(n_nodes)
+        weights = 6.0 * weights * np.exp(-0.5 * (6.0 * nodes) ** 2)
+        weights = weights / weights.sum()
+        values = histories(VERIFICATION["mean"] + VERIFICATION["std"] * 6.0 * nodes)
+        mean = np.einsum("q,qrt->rt", weights, values)
+        return mean, np.sqrt(np.einsum("q,qrt->rt", weights, (values - mean) ** 2))
+
+    mean, std = quadrature(48)
+    mean40, std40 = quadrature(40)
+    assert np.abs(std40 - std).max(axis=1).max() < 1e-3 * std.max()
+    gf = sample_points(rp, 200, spec.design.seed, "gf", gf_base="gp")
+    values = histories(gf.theta[:, 0])
+    p = gf.probability
+    m = np.einsum("q,qrt->rt", p, values)
+    s = np.sqrt(np.einsum("q,qrt->rt", p, (values - m) ** 2))
+    for r in range(len(layout.responses)):
+        assert np.abs(m[r] - mean[r]).max() / np.abs(mean[r]).max() < 0.005, layout.responses[r]
+        assert np.abs(s[r] - std[r]).max() / std[r].max() < 0.005, layout.responses[r]
