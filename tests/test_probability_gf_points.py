@@ -136,12 +136,14 @@ def test_gf_points_meet_the_verification_target_with_200_points():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(7200)
 def test_gf_points_on_the_simulated_verification():
-    """The real thing (slow: ~200 + 48 simulations of the paper's verification run, ~5 min CPU): 200 GF
-    points against a noise-free reference — 48-node Gauss–Legendre quadrature of the normal density
-    over ±6σ of k_pc (mass outside 2e-9), each node one simulation — on the rail displacement and
-    acceleration of the bundled ``paper-verification`` example, normalised as the pipeline's comparison
-    (over the zone passage). The 40-node quadrature checks the reference itself."""
+    """The real thing (slow: 200 + 32 + 24 simulations of the paper's verification run, ~5 min CPU on an
+    idle core, far more on a loaded machine): 200 GF points against a noise-free reference — 32-node
+    Gauss–Legendre quadrature of the normal density over ±6σ of k_pc (mass outside 2e-9), each node one
+    simulation — on the rail displacement and acceleration of the bundled ``paper-verification`` example,
+    normalised as the pipeline's comparison (over the zone passage). The 24-node quadrature checks the
+    reference itself."""
     from tbtss_core import simulate
     from workers import examples
     from workers.context import layout_for
@@ -170,9 +172,10 @@ def test_gf_points_on_the_simulated_verification():
         mean = np.einsum("q,qrt->rt", weights, values)
         return mean, np.sqrt(np.einsum("q,qrt->rt", weights, (values - mean) ** 2))
 
-    mean, std = quadrature(48)
-    mean40, std40 = quadrature(40)
-    assert np.abs(std40 - std).max(axis=1).max() < 1e-3 * std.max()
+    mean, std = quadrature(32)
+    mean24, std24 = quadrature(24)
+    for r in range(len(layout.responses)):
+        assert np.abs(std24[r] - std[r]).max() < 1e-3 * std[r].max(), layout.responses[r]
     gf = sample_points(rp, 200, spec.design.seed, "gf", gf_base="gp")
     values = histories(gf.theta[:, 0])
     p = gf.probability

@@ -14,6 +14,7 @@ vibration on top.
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -83,6 +84,8 @@ def benchmark_gdee_400(repeats: int = 3) -> dict[str, Any]:
     return {
         "seconds": seconds,
         "cpu_seconds": cpu,
+        "target_cpu_seconds": 5.0,
+        "load_average": list(os.getloadavg()),
         "all_seconds": times,
         "points": z.shape[0],
         "steps": z.shape[1],
@@ -91,6 +94,28 @@ def benchmark_gdee_400(repeats: int = 3) -> dict[str, Any]:
         "max_band_cells": result.max_band,
         "series": "synthetic rail displacement (Winkler beam, 8 axles, 250 km/h); switch to real series",
     }
+
+
+def benchmark_gdee_400_responses(repeats: int = 3, n_responses: int = 3) -> dict[str, Any]:
+    """GDEE of several responses of the same 400 points (21 000 steps each), CPU seconds per response.
+
+    The responses are the synthetic rail displacement, its velocity and a second displacement with the
+    ripple's phase moved (as a second observation point would give). Each response's packets are its
+    own — nothing of the advection is shared between responses — so one pass over the points for all
+    of them would do the same work; the figure shows that the cost per response stays that of one.
+    """
+    z, zdot, probability = synthetic_rail_displacement()
+    other, other_dot, _ = synthetic_rail_displacement(seed=11)
+    series = [(z, zdot), (zdot, None), (other, other_dot)][:n_responses]
+
+    def run():
+        return [solve_gdee(values, rate, probability, 1.0e-4) for values, rate in series]
+
+    seconds, times, cpu, _ = _median_wall_and_cpu(run, repeats)
+    return {"seconds": seconds, "cpu_seconds": cpu, "cpu_seconds_per_response": cpu / len(series),
+            "responses": len(series), "target_cpu_seconds_per_response": 5.0, "load_average": list(os.getloadavg()),
+            "all_seconds": times, "points": z.shape[0], "steps": z.shape[1],
+            "series": "synthetic rail displacement, its velocity, a second displacement (gdee-400's series)"}
 
 
 def benchmark_kernel_400(repeats: int = 3) -> dict[str, Any]:
@@ -184,6 +209,7 @@ def benchmark_design_400x16(repeats: int = 3, voronoi_samples: int = 1_000_000) 
 
 BENCHMARKS: dict[str, Callable[..., dict[str, Any]]] = {
     "gdee-400": benchmark_gdee_400,
+    "gdee-400-responses": benchmark_gdee_400_responses,
     "kernel-400": benchmark_kernel_400,
     "pdem-density-l1": benchmark_pdem_density_l1,
     "design-400x16": benchmark_design_400x16,

@@ -72,40 +72,62 @@ def _psi(r: float, limiter: int) -> float:
 
 
 @njit(cache=True, inline="always")
-def _cell(row: np.ndarray, j: int) -> float:
-    if j < 0 or j >= row.size:
+def _limited(behind: float, jump: float, limiter: int) -> float:
+    """ψ(behind/jump)·jump, the limited anti-diffusive difference (0 where jump = 0)."""
+    if jump == 0.0:
         return 0.0
-    return row[j]
+    if limiter == 0:
+        if jump > 0.0:
+            return max(0.0, min(2.0 * behind, jump), min(behind, 2.0 * jump))
+        return min(0.0, max(2.0 * behind, jump), max(behind, 2.0 * jump))
+    return _psi(behind / jump, limiter) * jump
 
 
 @njit(cache=True)
-def _advance(row, a, b, courant, flux, limiter, band_tolerance):
+def _advance(row, a, b, courant, limiter, band_tolerance):
     """One TVD step (Courant number ``courant``, |courant| ≤ 1) of the packet in row[a..b].
 
-    ``flux[i + 1]`` is the mass crossing the interface between cells i and i + 1 (λ·F in units
+    The flux through the interface between cells i and i + 1 is the mass crossing it (λ·F in units
     of cell mass). Returns the new (a, b) after cutting edge cells below ``band_tolerance``.
     """
     c = courant
     abs_c = abs(c)
     anti = 0.5 * abs_c * (1.0 - abs_c)
-    for i in range(a - 2, b + 2):
-        left = _cell(row, i)
-        right = _cell(row, i + 1)
-        jump = right - left
-        if c > 0.0:
-            upwind = c * left
-            behind = left - _cell(row, i - 1)
-        else:
-            upwind = c * right
-            behind = _cell(row, i + 2) - right
-        correction = 0.0
-        if jump != 0.0:
-            correction = anti * _psi(behind / jump, limiter) * jump
-        flux[i + 1] = upwind + correction
+    # The caller keeps a ≥ 3 and b ≤ row.size − 4, so every cell read below is inside the row (no
+    # bounds test per cell), and the upwind side is chosen once per step, not per cell. The flux
+    # through each interface is computed and applied in the same sweep (the old values of the cells
+    # it needs are carried in registers), one pass over the packet instead of two. For superbee
+    # ψ(r)·Δ is written without the division r = behind/Δ (:func:`_limited`).
     new_a = a - 1
     new_b = b + 1
-    for j in range(new_a, new_b + 1):
-        row[j] -= flux[j + 1] - flux[j]
+    if c > 0.0:
+        # flux through interface (i, i + 1) = c·row[i] + anti·ψ·(row[i+1] − row[i]), behind = row[i] − row[i−1]
+        old_m1 = row[a - 3]
+        old_0 = row[a - 2]
+        old_p1 = row[a - 1]
+        previous = c * old_0 + anti * _limited(old_0 - old_m1, old_p1 - old_0, limiter)
+        old_m1 = old_0
+        old_0 = old_p1
+        for j in range(new_a, new_b + 1):
+            old_p1 = row[j + 1]
+            current = c * old_0 + anti * _limited(old_0 - old_m1, old_p1 - old_0, limiter)
+            row[j] = old_0 - (current - previous)
+            previous = current
+            old_m1 = old_0
+            old_0 = old_p1
+    else:
+        # flux through interface (i, i + 1) = c·row[i+1] + anti·ψ·(row[i+1] − row[i]), behind = row[i+2] − row[i+1]
+        old_0 = row[a - 2]
+        old_p1 = row[a - 1]
+        old_p2 = row[a]
+        previous = c * old_p1 + anti * _limited(old_p2 - old_p1, old_p1 - old_0, limiter)
+        for j in range(new_a, new_b + 1):
+            old_0 = old_p1
+            old_p1 = old_p2
+            old_p2 = row[j + 2]
+            current = c * old_p1 + anti * _limited(old_p2 - old_p1, old_p1 - old_0, limiter)
+            row[j] = old_0 - (current - previous)
+            previous = current
     while new_a <= new_b and row[new_a] < band_tolerance:
         row[new_a] = 0.0
         new_a += 1
@@ -217,7 +239,6 @@ def _gdee_kernel(
     pdf = np.zeros((n_store, n_bins))
     summed = np.zeros(n_cells)
     prefix = np.zeros(n_cells + 1)
-    flux = np.zeros(capacity + 1)
     max_courant = 0.0
     max_band = 0
     cells_per_bin = n_cells / n_bins
@@ -245,13 +266,12 @@ def _gdee_kernel(
                     if a < 3 or b > buffers.shape[1] - 4:
                         if b - a + 1 > buffers.shape[1] - 16:
                             buffers = _grow(buffers, origin, band_a, band_b)
-                            flux = np.zeros(buffers.shape[1] + 1)
                         else:
                             offset = _recentre(buffers[q], a, b)
                             origin[q] -= offset
                             band_a[q] = a + offset
                             band_b[q] = b + offset
-                    a, b = _advance(buffers[q], band_a[q], band_b[q], remainder, flux, limiter, band_tolerance)
+                    a, b = _advance(buffers[q], band_a[q], band_b[q], remainder, limiter, band_tolerance)
                     band_a[q] = a
                     band_b[q] = b
                     if a > b:
