@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import special
 
-from tbtss_core.probability import RandomParameters, gf_discrepancy, sample_points
+from tbtss_core.probability import RandomParameters, gf_discrepancy, sample_points, unit_points
 
 EI = 2.1e11 * 3.217e-5  # UIC60, N m²
 WHEEL_LOAD = 70e3  # N
@@ -112,6 +112,8 @@ def test_bad_gf_arguments_are_named():
         sample_points(spec, 20, 1, "gf", gf_base="grid")
     with pytest.raises(ValueError, match="gf_rounds"):
         sample_points(spec, 20, 1, "gf", "voronoi", gf_rounds=0)
+    with pytest.raises(ValueError, match="relocates a base set"):
+        unit_points("gf", 20, 1, 0)
 
 
 def test_surrogate_reference_is_converged():

@@ -187,6 +187,9 @@ def unit_points(
         if s != 1:
             raise ValueError(f"method: the centred grid is for a single random variable (s = {s})")
         u = ((np.arange(1, n + 1) - 0.5) / n)[:, None]
+    elif method == "gf":
+        raise ValueError("method: 'gf' relocates a base set and has no unit points of its own; use "
+                         "sample_points(..., method='gf', gf_base=...)")
     else:
         raise ValueError(f"method: unknown design {method!r}; expected one of {DESIGN_METHODS}")
     return np.clip(u, _UNIT_EPS, 1.0 - _UNIT_EPS), details
