@@ -52,11 +52,22 @@ from tbtss_core.names import (  # noqa: F401  (re-exported: the workers' and the
     track_dof_name,
     zone_parts,
 )
-from tbtss_core.probability import DEFAULT_P_TARGET, PARAMETER_TYPES, RandomParameters, sample_points
-from tbtss_core.probability.design import DesignMethod
-from tbtss_core.probability.kernel_density import DEFAULT_WIDTH_FACTOR
-from tbtss_core.probability.pdem import DEFAULT_CELLS_PER_STD, Density, Limiter, Stepping
-from tbtss_core.probability.random_parameters import DEFAULT_RANDOM_TYPES, ParameterTypeName
+from tbtss_core.probability.options import (  # numba-free: validating a spec never loads the solvers
+    DEFAULT_CELLS_PER_STD,
+    DEFAULT_P_TARGET,
+    DEFAULT_WIDTH_FACTOR,
+    Density,
+    DesignMethod,
+    GfBase,
+    Limiter,
+    Stepping,
+)
+from tbtss_core.probability.random_parameters import (
+    DEFAULT_RANDOM_TYPES,
+    PARAMETER_TYPES,
+    ParameterTypeName,
+    RandomParameters,
+)
 from tbtss_core.spec import (
     MAX_SEED,
     SECTIONS_BY_MODEL,
@@ -178,7 +189,7 @@ class PointDesignSpec(BaseModel):
                                  description="Auxiliary sample size of the Voronoi probabilities.")
     gp_prime: int = Field(2, ge=2, le=100_000, description="Prime Y of the gp set (Eq. 16).")
     gf_rearrangement: bool = Field(False, description="GF-discrepancy rearrangement of the marginals (parameters.md §6.2).")
-    gf_base: Literal["glp", "gp", "sobol", "halton", "random"] = Field(
+    gf_base: GfBase = Field(
         "glp", description="Base set of the gf method (relocated through the marginals' weighted CDFs).")
     gf_rounds: int = Field(2, ge=1, le=10, description="Relocation rounds of the gf method with Voronoi probabilities.")
     gf_match_moments: bool = Field(True, description="gf method: each marginal's weighted mean and variance made "
@@ -186,6 +197,8 @@ class PointDesignSpec(BaseModel):
 
     def point_set(self, random_parameters: RandomParameters):
         """The design's ``PointSet`` (``tbtss_core.probability.sample_points`` with these settings)."""
+        from tbtss_core.probability.design import sample_points  # the compiled layer, only when sampling
+
         return sample_points(random_parameters, self.n, self.seed, self.method, self.probabilities,
                              gp_prime=self.gp_prime, voronoi_samples=self.voronoi_samples,
                              gf_rearrangement=self.gf_rearrangement, gf_base=self.gf_base, gf_rounds=self.gf_rounds,

@@ -31,6 +31,7 @@ from scipy import special
 from scipy.stats import qmc
 
 from .discrepancy import _squared_centered_discrepancy, gf_discrepancy, squared_centered_discrepancy
+from .options import DESIGN_METHODS, GF_BASES, DesignMethod  # noqa: F401  (re-exported)
 from .probabilities import (
     dimension_marginals,
     exact_cell_probabilities_1d,
@@ -40,11 +41,7 @@ from .probabilities import (
 )
 from .random_parameters import RandomParameters
 
-DesignMethod = Literal["gp", "glp", "sobol", "halton", "random", "grid", "gf"]
 ProbabilityMethod = Literal["equal", "voronoi"]
-DESIGN_METHODS: tuple[str, ...] = ("gp", "glp", "sobol", "halton", "random", "grid", "gf")
-#: Base sets a GF-discrepancy set may start from.
-GF_BASES: tuple[str, ...] = ("glp", "gp", "sobol", "halton", "random")
 
 # Machine-epsilon clip so that Φ⁻¹ stays finite for any generator's output.
 _UNIT_EPS = 2.0**-53
