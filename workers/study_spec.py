@@ -58,6 +58,7 @@ from tbtss_core.probability.options import (  # numba-free: validating a spec ne
     DEFAULT_WIDTH_FACTOR,
     Density,
     DesignMethod,
+    GfBase,
     Limiter,
     Stepping,
 )
@@ -179,7 +180,8 @@ class PointDesignSpec(BaseModel):
 
     model_config = _STRICT
 
-    method: DesignMethod = Field("glp", description="Point set: gp, glp, sobol, halton, random, grid.")
+    method: DesignMethod = Field("glp", description="Point set: gp, glp, sobol, halton, random, grid, or gf (the "
+                                 "GF-discrepancy-minimising relocation of gf_base; docs/probability.md §2).")
     n: int = Field(..., ge=2, le=100_000, description="Number of points (a power of 2 for sobol; a prime for glp is best).")
     seed: int = Field(1, ge=0, le=MAX_SEED, description="Seed of the design (and of the Voronoi auxiliary sample).")
     probabilities: Literal["equal", "voronoi"] = Field("equal", description="Assigned probabilities P_q.")
@@ -187,6 +189,20 @@ class PointDesignSpec(BaseModel):
                                  description="Auxiliary sample size of the Voronoi probabilities.")
     gp_prime: int = Field(2, ge=2, le=100_000, description="Prime Y of the gp set (Eq. 16).")
     gf_rearrangement: bool = Field(False, description="GF-discrepancy rearrangement of the marginals (parameters.md §6.2).")
+    gf_base: GfBase = Field(
+        "glp", description="Base set of the gf method (relocated through the marginals' weighted CDFs).")
+    gf_rounds: int = Field(2, ge=1, le=10, description="Relocation rounds of the gf method with Voronoi probabilities.")
+    gf_match_moments: bool = Field(True, description="gf method: each marginal's weighted mean and variance made "
+                                   "exact in the standard-normal space after the relocation.")
+
+    def point_set(self, random_parameters: RandomParameters):
+        """The design's ``PointSet`` (``tbtss_core.probability.sample_points`` with these settings)."""
+        from tbtss_core.probability.design import sample_points  # the compiled layer, only when sampling
+
+        return sample_points(random_parameters, self.n, self.seed, self.method, self.probabilities,
+                             gp_prime=self.gp_prime, voronoi_samples=self.voronoi_samples,
+                             gf_rearrangement=self.gf_rearrangement, gf_base=self.gf_base, gf_rounds=self.gf_rounds,
+                             gf_match_moments=self.gf_match_moments)
 
 
 class MonteCarloSpec(BaseModel):

@@ -12,8 +12,11 @@ Limiter = Literal["superbee", "minmod", "van-leer"]
 Stepping = Literal["shift", "substep"]
 Density = Literal["gdee", "kernel"]
 DENSITIES: tuple[str, ...] = ("gdee", "kernel")
-DesignMethod = Literal["gp", "glp", "sobol", "halton", "random", "grid"]
-DESIGN_METHODS: tuple[str, ...] = ("gp", "glp", "sobol", "halton", "random", "grid")
+DesignMethod = Literal["gp", "glp", "sobol", "halton", "random", "grid", "gf"]
+DESIGN_METHODS: tuple[str, ...] = ("gp", "glp", "sobol", "halton", "random", "grid", "gf")
+GfBase = Literal["glp", "gp", "sobol", "halton", "random"]
+GF_BASES: tuple[str, ...] = ("glp", "gp", "sobol", "halton", "random")
+"""Base sets a GF-discrepancy set (method ``gf``) may start from."""
 
 DEFAULT_CELLS_PER_STD = 1000.0
 """Cells per σ_max of the automatic grid (docs/probability.md, "grid")."""
