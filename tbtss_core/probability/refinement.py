@@ -249,7 +249,8 @@ def refine(simulate: Callable[[np.ndarray], np.ndarray], solve: Callable[[np.nda
         Histories of the first m points already simulated (a resumed refinement): not simulated again.
     """
     histories = None if simulated is None else np.asarray(simulated, dtype=float)
-    previous, estimate, rounds = None, None, []
+    previous, estimate = None, None
+    rounds: list[dict[str, Any]] = []
     n = sizes[0]
     while True:
         have = 0 if histories is None else histories.shape[0]
