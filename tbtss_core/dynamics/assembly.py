@@ -9,7 +9,6 @@ interaction band, and the kernel bundles that do not depend on the model
 
 from __future__ import annotations
 
-import math
 import re
 
 import numpy as np
@@ -61,12 +60,9 @@ def run_geometry(spec: SimulationSpec, wheel_x0: np.ndarray) -> tuple[int, Track
     absorbing : (float, float)
         Absorbing lengths at the rear and front ends of the track, m.
     """
-    track_spec, solver = spec.track, spec.solver
-    speed, dt = spec.speed, solver.dt
-    travel = track_spec.start_before_zone + track_spec.zone_length + track_spec.end_after_zone + spec.train.wheel_span()
-    n_steps = int(math.ceil(travel / (speed * dt) - 1e-9))
-    if solver.duration is not None:
-        n_steps = min(n_steps, int(round(solver.duration / dt)))
+    track_spec = spec.track
+    speed, dt = spec.speed, spec.solver.dt
+    n_steps = spec.n_steps
     x_begin, x_end = -spec.run_in(), track_spec.zone_length + spec.run_out()
     layout = TrackLayout.spanning(x_begin, x_end, track_spec.sleeper_spacing, track_spec.rail_elements_per_bay,
                                   track_spec.section_length, track_spec.zone_sections)

@@ -45,7 +45,7 @@ from tbtss_core.model.track3d import Track3DModel
 from tbtss_core.model.vehicle import VehicleModel, assemble_vehicle, car_description_3d
 from tbtss_core.model.wheel_rail_geometry import ContactRows, WheelParameters, contact_rows, forces_and_jacobian
 from tbtss_core.presets import hertz_constant
-from tbtss_core.spec import VEHICLE_DOF_PATTERN_3D, SimulationSpec
+from tbtss_core.spec import VEHICLE_DOF_PATTERN_3D, Simulation3DSpec
 
 #: Longest truncated substitution tried when the window lengths are measured, DOFs.
 WINDOW_PROBE = 6000
@@ -61,7 +61,7 @@ class Model3D(CompiledModel):
 
     Attributes
     ----------
-    spec : SimulationSpec
+    spec : Simulation3DSpec
     track : Track3DModel
     vehicle : VehicleModel
         The whole train (38 DOF a car).
@@ -92,7 +92,7 @@ class Model3D(CompiledModel):
         The kernel's bundle of the vehicle's M, C, K, gravity and q_static (preload).
     """
 
-    spec: SimulationSpec
+    spec: Simulation3DSpec
     track: Track3DModel
     vehicle: VehicleModel
     wheel_names: list[str]
@@ -141,9 +141,12 @@ class Model3D(CompiledModel):
         return start_run_3d(self, fields)
 
 
-def _build_train(spec: SimulationSpec) -> tuple[VehicleModel, WheelParameters, list[str]]:
+def _build_train(spec: Simulation3DSpec) -> tuple[VehicleModel, WheelParameters, list[str]]:
     contact = spec.contact
-    bodies, connections, contacts, radius, hertz, b0 = [], [], [], [], [], []
+    bodies, connections, contacts = [], [], []
+    radii: list[float] = []
+    hertz_constants: list[float] = []
+    half_spans: list[float] = []
     x_axle = 0.0
     for index, car in enumerate(spec.train.car_list(), start=1):
         values = car.values()
@@ -152,13 +155,13 @@ def _build_train(spec: SimulationSpec) -> tuple[VehicleModel, WheelParameters, l
         connections += c
         contacts += w
         g = contact.hertz_constant or hertz_constant(values["wheel_radius"], contact.tread)
-        hertz += [g] * len(w)
-        radius += [values["wheel_radius"]] * len(w)
-        b0 += [values["contact_half_span"]] * len(w)
+        hertz_constants += [g] * len(w)
+        radii += [values["wheel_radius"]] * len(w)
+        half_spans += [values["contact_half_span"]] * len(w)
         x_axle -= values["car_length"]
     vehicle = assemble_vehicle(bodies, connections, contacts)
     load = vehicle.static_wheel_load.copy()
-    hertz, radius, b0 = np.array(hertz), np.array(radius), np.array(b0)
+    hertz, radius, b0 = np.array(hertz_constants), np.array(radii), np.array(half_spans)
     creep = np.array([creep_coefficients(p, r, contact.rail_crown_radius, contact.wheel_transverse_radius,
                                          contact.youngs_modulus, contact.poisson_ratio).as_array()
                       for p, r in zip(load, radius, strict=True)])
@@ -179,7 +182,7 @@ def wheelset_generalised_forces(wheels: WheelParameters, forces: np.ndarray) -> 
     return per_wheel[0::2] + per_wheel[1::2]
 
 
-def build_model_3d(spec: SimulationSpec) -> Model3D:
+def build_model_3d(spec: Simulation3DSpec) -> Model3D:
     """Build everything of a 3D run that does not depend on the random fields (pure; reusable)."""
     track_spec, solver, contact = spec.track, spec.solver, spec.contact
     speed = spec.speed

@@ -6,9 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-RESPONSE_VARIABLES = ("displacement", "velocity", "acceleration")
-#: Per-wheel responses of the 3D model besides ``wheel_rail_force``.
-WHEEL_VARIABLES_3D = ("lateral_force", "derailment_coefficient", "unloading_ratio")
+from tbtss_core.names import DOF_VARIABLES as RESPONSE_VARIABLES
+from tbtss_core.names import WHEEL_VARIABLES_3D
+
+__all__ = ["RESPONSE_VARIABLES", "WHEEL_VARIABLES_3D", "SimulationCancelled", "SimulationDiverged", "SimulationResult"]
 
 
 class SimulationDiverged(Exception):
