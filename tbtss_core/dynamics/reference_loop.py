@@ -87,6 +87,32 @@ def rail_inverse_band(cb: np.ndarray, n: int, rail_dofs: np.ndarray) -> tuple[np
     return band, h
 
 
+def _rail_under_wheels(model: Model, n_steps: int, rail_index: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The rail under each wheel at steps 1 … n_steps: Hermite weights (n_steps, n_w, 4), the loaded
+    DOFs (n_steps, n_w, 4) and their rows in the rail block (n_steps, 4 n_w)."""
+    track, spec = model.track, model.spec
+    lay = track.layout
+    x = model.wheel_x0[None, :] + spec.speed * spec.solver.dt * np.arange(1, n_steps + 1)[:, None]
+    s = (x - lay.x_start) / lay.element_length
+    element = np.clip(np.floor(s).astype(np.int64), 0, lay.n_rail_nodes - 2)
+    weights = np.moveaxis(hermite_shape(s - element, lay.element_length)[0], 0, -1)
+    a_node, b_node = track.rail_w[element], track.rail_w[element + 1]
+    load_dofs = np.stack([a_node, a_node + 1, b_node, b_node + 1], axis=-1)
+    return weights, load_dofs, rail_index[load_dofs].reshape(n_steps, -1)
+
+
+def _record_matrices(model: Model) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """R_t (n_rec, n_track) and R_v (n_rec, n_vehicle): recorded values r = R_t x_track + R_v x_vehicle."""
+    n_rec = len(model.record_names)
+    rec_rows = np.repeat(np.arange(n_rec), model.record_dofs.shape[1])
+    on_track = (model.record_kind == 0)[rec_rows]
+    rec_dofs, rec_w = model.record_dofs.ravel(), model.record_weights.ravel()
+    R_t = sp.csr_matrix((rec_w[on_track], (rec_rows[on_track], rec_dofs[on_track])), shape=(n_rec, model.track.n_dof))
+    R_v = sp.csr_matrix((rec_w[~on_track], (rec_rows[~on_track], rec_dofs[~on_track])),
+                        shape=(n_rec, model.vehicle.n_dof))
+    return R_t, R_v
+
+
 def careful_loop(model: Model, fields: Mapping[str, np.ndarray] | None = None, n_steps: int | None = None) -> dict:
     """Run the first ``n_steps`` steps of a vertical model with the careful scipy loop.
 
@@ -112,7 +138,7 @@ def careful_loop(model: Model, fields: Mapping[str, np.ndarray] | None = None, n
     wall0, cpu0 = time.perf_counter(), time.process_time()
     spec, track, vehicle = model.spec, model.track, model.vehicle
     beta, gamma, am, af = model.coefficients
-    dt, speed = spec.solver.dt, spec.speed
+    dt = spec.solver.dt
     n_steps = model.n_steps if n_steps is None else min(n_steps, model.n_steps)
     start = initial_state(model, fields)
     M, C, K = start.mass, start.damping, start.stiffness
@@ -140,15 +166,7 @@ def careful_loop(model: Model, fields: Mapping[str, np.ndarray] | None = None, n
     inv_g, inv_load = 1.0 / model.hertz_g, 1.0 / model.static_load
     slope_factor = np.where(contact, 1.5 * inv_g, 0.0)
 
-    # the rail under each wheel at every step: element, Hermite weights, rail-block indices
-    lay = track.layout
-    x = model.wheel_x0[None, :] + speed * dt * np.arange(1, n_steps + 1)[:, None]
-    s = (x - lay.x_start) / lay.element_length
-    element = np.clip(np.floor(s).astype(np.int64), 0, lay.n_rail_nodes - 2)
-    weights = np.moveaxis(hermite_shape(s - element, lay.element_length)[0], 0, -1)  # (n_steps, n_w, 4)
-    a_node, b_node = track.rail_w[element], track.rail_w[element + 1]
-    load_dofs = np.stack([a_node, a_node + 1, b_node, b_node + 1], axis=-1)  # (n_steps, n_w, 4)
-    load_rail = rail_index[load_dofs].reshape(n_steps, 4 * n_w)
+    weights, load_dofs, load_rail = _rail_under_wheels(model, n_steps, rail_index)
     wheel_of = np.repeat(np.arange(n_w), 4)
     g_flat, width = g_band.ravel(), 2 * h + 1
 
@@ -160,13 +178,8 @@ def careful_loop(model: Model, fields: Mapping[str, np.ndarray] | None = None, n
     generalised = am != 0.0 or af != 0.0
     c1, c2, bdt2, gdt = dt * dt * (0.5 - beta), dt * (1 - gamma), beta * dt * dt, gamma * dt
     tol, max_iter = spec.solver.contact_tolerance, spec.solver.max_contact_iterations
-    # recorded values r = R_t x_track + R_v x_vehicle
-    n_rec = len(model.record_names)
-    rec_rows = np.repeat(np.arange(n_rec), model.record_dofs.shape[1])
-    on_track = (model.record_kind == 0)[rec_rows]
-    rec_dofs, rec_w = model.record_dofs.ravel(), model.record_weights.ravel()
-    R_t = sp.csr_matrix((rec_w[on_track], (rec_rows[on_track], rec_dofs[on_track])), shape=(n_rec, n))
-    R_v = sp.csr_matrix((rec_w[~on_track], (rec_rows[~on_track], rec_dofs[~on_track])), shape=(n_rec, vehicle.n_dof))
+    R_t, R_v = _record_matrices(model)
+    n_rec = R_t.shape[0]
     history = {key: np.zeros((n_steps + 1, n_rec)) for key in ("u", "v", "a")}
     forces = np.zeros((n_steps + 1, n_w))
 
