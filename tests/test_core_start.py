@@ -43,3 +43,25 @@ def test_quasi_static_is_the_default_and_moves_the_track_only():
     assert result.velocity[0, 0] == 0.0 and result.velocity[0, 1] == 0.0
     # the rail just ahead of the front wheel (x = -30 m at t = 0) moves with the static basin
     assert abs(result.velocity[0, 2]) > 1e-6
+
+
+@pytest.mark.slow
+def test_the_case_study_car_body_peaks_settle_with_the_run_in():
+    """Issue 12: the paper case study's car body peaks (at the means) change <= 2 % when the run-in
+    before the zone is four times the example's (240 m against 960 m)."""
+    from workers.examples import example_spec
+
+    base = example_spec("paper-case-study").simulation_spec()
+    peaks = []
+    for factor in (1, 4):
+        data = base.model_dump(mode="json")
+        data["track"]["start_before_zone"] = base.track.start_before_zone * factor
+        data["output"]["record"] = ["car1.body.z"]
+        spec = type(base).model_validate(data)
+        result = simulate(spec)
+        start = spec.track.start_before_zone
+        # car 1 on the zone: its front wheel enters, until its last wheel (25 m behind) has left
+        inside = (result.time >= start / spec.speed) & (result.time <= (start + spec.track.zone_length + 25.0) / spec.speed)
+        peaks.append([np.abs(result.response(f"{v}:car1.body.z")[inside]).max() for v in ("displacement", "acceleration")])
+    (z1, a1), (z4, a4) = peaks
+    assert abs(z4 / z1 - 1) <= 0.02 and abs(a4 / a1 - 1) <= 0.02

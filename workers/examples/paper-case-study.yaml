@@ -23,6 +23,13 @@ description: >-
   Eq. 11 correlation R_max 0.6, R_min 0), 800 GP points, PDEM with 99.74 % bounds (an hour or more).
 analysis: pdem
 train: MTTMMTTM
+track:
+  # The car body's peak depends on how long it has run on the irregular track before the zone
+  # (it starts from static equilibrium, not from its stationary random motion): at the means, car 1's
+  # peak displacement over its zone passage is 9.77, 10.37, 10.81, 11.08, 11.17, 11.13 mm with 30, 60,
+  # 120, 240, 480, 960 m before the zone. 240 m is the shortest of these whose peaks change <= 2 % with
+  # one four times longer (docs/model.md section 7).
+  start_before_zone: 240.0
 speed_kmh: 250
 irregularity:
   spectrum: german-low
