@@ -36,10 +36,12 @@ def test_limit_and_ride_index_fields_are_validated_with_their_paths(small_study)
 
 
 def test_limits_and_ride_indices_of_a_monte_carlo_study(small_study, small_rail, tmp_path):
-    # limits inside the spread of these 8 samples (their passage maxima: |a| 0.1397–0.1412 m/s², force
-    # 85 586–85 596 N, rail −0.91 … −1.08 mm, Wz 1.4664–1.4729), so each is exceeded by some, not all
-    limits = {"acceleration:car1.body.z": 0.1405, "wheel_rail_force": {"value": 85_590.0},
-              "displacement:rail.z@x=10": {"value": -1.0e-3, "side": "lower"}, "sperling:car1.body.z": 1.47}
+    # limits inside the spread of these 8 samples (their passage maxima: |a| 0.1437–0.1452 m/s², force
+    # 85 576–85 586 N, rail −0.91 … −1.08 mm, Wz 1.4859–1.4922), so each is exceeded by some, not all.
+    # (With the start of issue 12, the vehicle starting at rest, the car body and wheel figures moved
+    # from 0.1397–0.1412 m/s², 85 586–85 596 N and Wz 1.4664–1.4729; the rail's did not.)
+    limits = {"acceleration:car1.body.z": 0.1445, "wheel_rail_force": {"value": 85_581.0},
+              "displacement:rail.z@x=10": {"value": -1.0e-3, "side": "lower"}, "sperling:car1.body.z": 1.489}
     data = small_study(analysis="mcs", random_parameters={**PAD, "k_pc": {**PAD["k_pc"], "std": 20e6}},
                        mcs={"n_samples": 8, "seed": 3}, ride_indices=["sperling:car1.body.z"], limits=limits,
                        responses=["displacement:rail.z@x=10", "acceleration:car1.body.z",
