@@ -236,7 +236,8 @@ def step_breakdown(spec: dict, repeats: int = 3) -> dict:
     -------
     dict
         ``seconds`` (median wall of the Newmark run), ``cpu_seconds_per_step``,
-        ``hht_cpu_seconds_per_step``, ``hht_extra`` (fraction), ``pieces`` (CPU seconds per step
+        ``hht_cpu_seconds_per_step``, ``hht_extra`` (fraction: the median of the paired HHT/Newmark
+        loop ratios), ``pieces`` (CPU seconds per step
         by piece, and ``remainder``), ``shares`` (fractions of the measured step),
         ``solve_costs_per_step`` (the step in solve costs), ``load``.
     """
@@ -268,9 +269,12 @@ def step_breakdown(spec: dict, repeats: int = 3) -> dict:
     reps = pieces.pop("reps")
     pieces[remainder_name] = per_step - sum(pieces.values())
     hht_per_step = (_median(hht_cpus) - setup) / steps
+    # HHT-α's extra as the median of the paired runs' ratios (each HHT run right after its
+    # Newmark run), which a changing load disturbs less than a ratio of two medians
+    hht_extra = _median([(h - setup) / (c - setup) for h, c in zip(hht_cpus, cpus, strict=True)]) - 1.0
     return {"seconds": _median(walls), "model": base.model, "dof": result.metadata["dof"], "steps": steps,
             "cpu_seconds_per_step": per_step, "runs_cpu_seconds": cpus, "setup_cpu_seconds": setup, "hht_cpu_seconds_per_step": hht_per_step,
-            "hht_runs_cpu_seconds": hht_cpus, "hht_extra": hht_per_step / per_step - 1.0,
+            "hht_runs_cpu_seconds": hht_cpus, "hht_extra": hht_extra,
             "pieces": pieces, "shares": {k: v / per_step for k, v in pieces.items()},
             "solve_costs_per_step": per_step / pieces["solve"], "piece_reps": reps,
             "what": "CPU seconds per step: the compiled run's median less its set-up, over the steps; each piece timed alone on the "

@@ -21,9 +21,8 @@ import numpy as np
 from numba import njit
 
 from tbtss_core.dynamics.banded import backward, backward_rows_any, forward, forward_any
-from tbtss_core.dynamics.newmark import _contact_influence, _predict_track, internal_forces
+from tbtss_core.dynamics.newmark import _contact_influence, _finish_track, internal_forces
 from tbtss_core.dynamics.newmark3d import internal_forces_3d
-from tbtss_core.dynamics.scheme import correct
 
 
 def _cpu_per_rep(run, reps: int) -> float:
@@ -125,12 +124,12 @@ def _repeat_contact_influence(scheme, speed, track, wheels, w, stats, reps):
 
 @njit(cache=True)
 def _repeat_vertical_predict_update(scheme, state, w, reps):
-    """The kernel's track predictor pass (``newmark._predict_track``) and its correctors; the
-    correctors write to spare work arrays so that the state does not grow over the repetitions."""
+    """The kernel's track correctors with the next step's predictor rows (``newmark._finish_track``:
+    one pass over the DOFs after the backward substitution), on a spare state that the repetitions
+    move."""
     for _ in range(reps):
-        _predict_track(scheme, state, w)
-        correct(scheme, w.up, w.vp, state.at, w.ub, w.vb)
-    return w.ub[0]
+        _finish_track(scheme, state, w, True)
+    return state.ut[0]
 
 
 def vertical_pieces(model, metadata: dict, reps: int | None = None) -> dict:
@@ -152,6 +151,7 @@ def vertical_pieces(model, metadata: dict, reps: int | None = None) -> dict:
         ``solve``, ``force_pass``, ``wheel_windows_and_influence``, ``predictors_and_updates``:
         CPU seconds per step.
     """
+    from tbtss_core.dynamics.kernel import State
     from tbtss_core.dynamics.newmark import allocate
     from tbtss_core.dynamics.vertical import initial_state, start_run
 
@@ -176,7 +176,10 @@ def vertical_pieces(model, metadata: dict, reps: int | None = None) -> dict:
     w.av_new[:] = state.av
     stats = np.zeros(5, dtype=np.int64)
     windows = _cpu_per_rep(lambda n: _repeat_contact_influence(scheme, controls.speed, kt, wheels, w, stats, n), reps)
-    predict = _cpu_per_rep(lambda n: _repeat_vertical_predict_update(scheme, state, w, n), reps)
+    w.up[:] = up
+    w.vp[:] = vp
+    spare = State(*(np.array(x, copy=True) for x in state))
+    predict = _cpu_per_rep(lambda n: _repeat_vertical_predict_update(scheme, spare, w, n), reps)
     return {"solve": solve, "force_pass": force_pass, "wheel_windows_and_influence": windows,
             "predictors_and_updates": predict, "reps": reps}
 

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from tbtss_core import SimulationSpec, bench, build_model
@@ -72,7 +73,9 @@ def test_step_breakdown_splits_a_step_into_pieces_that_add_up(model):
     assert sum(pieces.values()) == pytest.approx(fig["cpu_seconds_per_step"])
     assert sum(fig["shares"].values()) == pytest.approx(1.0)
     assert fig["solve_costs_per_step"] == pytest.approx(fig["cpu_seconds_per_step"] / pieces["solve"])
-    assert fig["hht_extra"] == pytest.approx(fig["hht_cpu_seconds_per_step"] / fig["cpu_seconds_per_step"] - 1)
+    setup = fig["setup_cpu_seconds"]
+    paired = [(h - setup) / (c - setup) for h, c in zip(fig["hht_runs_cpu_seconds"], fig["runs_cpu_seconds"], strict=True)]
+    assert fig["hht_extra"] == pytest.approx(float(np.median(paired)) - 1)  # paired runs, not two medians
     json.dumps(fig)
 
 

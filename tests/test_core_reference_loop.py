@@ -42,10 +42,11 @@ def test_careful_loop_times_its_parts_and_keeps_a_narrow_rail_block():
     assert 1 <= out["rail_band"] < n_rail // 2
 
 
-@pytest.mark.parametrize("scheme", ["hht", "generalised-alpha"])
-def test_chunk_boundaries_do_not_change_a_generalised_run(monkeypatch, scheme):
-    """The kernel folds α_f F_n in through the previous step's wheel windows and keeps each wheel's
-    unit responses; a chunk starts without them and rebuilds them: the run is bit-identical."""
+@pytest.mark.parametrize("scheme", ["newmark", "hht", "generalised-alpha"])
+def test_chunk_boundaries_do_not_change_a_run(monkeypatch, scheme):
+    """The kernel folds α_f F_n in through the previous step's wheel windows, keeps each wheel's
+    unit responses and makes the next step's predictor rows inside the backward substitution; a
+    chunk starts without them and rebuilds them: the run is bit-identical."""
     import importlib
 
     driver = importlib.import_module("tbtss_core.dynamics.simulate")  # the module, not the function

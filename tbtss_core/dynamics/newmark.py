@@ -25,6 +25,11 @@ wheel–rail forces f (N, compression positive). A step in acceleration form:
 So a step costs one banded solve, one element-by-element pass for K ũ + C ṽ (the rail's beam
 elements share one element matrix; everything under the rail is a two-node spring-damper), a
 short vectorised pass per wheel (a truncated substitution when it enters an element) and a few Newton iterations on n_wheel unknowns.
+The track's per-DOF work after the backward substitution is one pass (:func:`_finish_track`): the
+correctors of step n + 1 and, from the values just formed, the predictor rows of step n + 2
+(:func:`_predict_row`: ũ, ṽ, ū, v̄ and the start of rhs) — the arithmetic of a separate
+predictor pass, without reading u, v, a back (only a chunk's first step and α_m ≠ 0, whose rhs
+needs M a_{n+1}, run the predictor pass of their own).
 """
 
 from __future__ import annotations
@@ -239,6 +244,7 @@ class _Work(NamedTuple):
     unit_start: np.ndarray  # (n_w,): the element's first DOF those responses are for (−1: none yet)
     one: np.ndarray  # (1,) the weight of a unit load
     fresh: np.ndarray  # (1,) 1 until the chunk's first step has run (the windows of step n are not known)
+    predicted: np.ndarray  # (1,) 1 when up, vp, ub, vb, rhs already hold the next step's predictor rows
 
 
 @njit(cache=True)
@@ -252,42 +258,66 @@ def allocate(track, wheels, nt, nv):
                  np.empty((nw, 4)), np.empty(nw), np.zeros((nw, nw)), np.zeros((nw, nw)), np.empty(nw),
                  np.empty(nt), np.empty(nv), np.zeros(1, dtype=np.int64), np.zeros((4, 4)),
                  np.zeros(track.spr_k.shape[0]), np.zeros(track.gnd_k.shape[0]), np.zeros((nw, 4, win)),
-                 np.full(nw, -1, dtype=np.int64), np.ones(1), np.ones(1, dtype=np.int64))
+                 np.full(nw, -1, dtype=np.int64), np.ones(1), np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
+
+
+@step_piece
+def _predict_row(k, u, v, a, scheme, state, w):
+    """Row k of the track's predictors from u_n, v_n, a_n of that row (``u``, ``v``, ``a``).
+
+    Newmark: ũ, ṽ, and rhs starts at 0 (the force pass adds −(K ũ + C ṽ)). Generalised schemes:
+    the history term α_f e_n = α_f(F_n − C v_n − K u_n) of the right-hand side is folded into
+    the one force pass, (1 − α_f)(K ũ + C ṽ) + α_f(K u_n + C v_n) = K ū + C v̄ with
+    ū = (1 − α_f) ũ + α_f u_n, v̄ = (1 − α_f) ṽ + α_f v_n (α_f F_n is added in the windows,
+    :func:`_previous_loads`), and rhs starts at −α_m M a_n. No e_n recursion and no extra mass
+    pass for HHT-α.
+    """
+    upk = u + scheme.dt * v + scheme.c1 * a
+    vpk = v + scheme.c2 * a
+    w.up[k] = upk
+    w.vp[k] = vpk
+    if scheme.generalised:
+        w.ub[k] = scheme.oaf * upk + scheme.alpha_f * u
+        w.vb[k] = scheme.oaf * vpk + scheme.alpha_f * v
+    if scheme.alpha_m != 0.0:
+        w.rhs[k] = -scheme.alpha_m * state.mat[k]
+    else:  # HHT-α too: M a_n is not read (0·(M a_n) added nothing but a signed zero)
+        w.rhs[k] = 0.0
 
 
 @step_piece
 def _predict_track(scheme, state, w):
-    """Track predictors ũ, ṽ and what the one force pass multiplies (one pass over the DOFs).
+    """Track predictors ũ, ṽ, what the one force pass multiplies and rhs's start (one pass over the
+    DOFs, :func:`_predict_row`), unless the previous step's :func:`_finish_track` made them."""
+    if w.predicted[0] == 0:
+        u = state.ut
+        v = state.vt
+        a = state.at
+        for k in range(u.shape[0]):
+            _predict_row(k, u[k], v[k], a[k], scheme, state, w)
+    w.predicted[0] = 0
 
-    Newmark: the pass is K ũ + C ṽ and rhs starts at 0. Generalised schemes: the history term
-    α_f e_n = α_f(F_n − C v_n − K u_n) of the right-hand side is folded into the same pass,
-    (1 − α_f)(K ũ + C ṽ) + α_f(K u_n + C v_n) = K ū + C v̄ with ū = (1 − α_f) ũ + α_f u_n,
-    v̄ = (1 − α_f) ṽ + α_f v_n (α_f F_n is added in the windows, :func:`_previous_loads`), and rhs
-    starts at −α_m M a_n. No e_n recursion and no extra mass pass for HHT-α.
-    """
-    dt = scheme.dt
-    c1 = scheme.c1
-    c2 = scheme.c2
-    u = state.ut
-    v = state.vt
-    a = state.at
-    if scheme.generalised:
-        oaf = scheme.oaf
-        af = scheme.alpha_f
-        am = scheme.alpha_m
-        for k in range(u.shape[0]):
-            upk = u[k] + dt * v[k] + c1 * a[k]
-            vpk = v[k] + c2 * a[k]
-            w.up[k] = upk
-            w.vp[k] = vpk
-            w.ub[k] = oaf * upk + af * u[k]
-            w.vb[k] = oaf * vpk + af * v[k]
-            w.rhs[k] = -am * state.mat[k]
+
+@step_piece
+def _finish_track(scheme, state, w, predict):
+    """The track's correctors u = ũ + βΔt² a, v = ṽ + γΔt a and, if ``predict``, the next step's
+    predictor rows from the values just formed (:func:`_predict_row`): one pass instead of two."""
+    bdt2 = scheme.bdt2
+    gdt = scheme.gdt
+    at = state.at
+    ut = state.ut
+    vt = state.vt
+    if predict:
+        for k in range(ut.shape[0]):
+            ak = at[k]
+            uk = w.up[k] + bdt2 * ak
+            vk = w.vp[k] + gdt * ak
+            ut[k] = uk
+            vt[k] = vk
+            _predict_row(k, uk, vk, ak, scheme, state, w)
+        w.predicted[0] = 1
     else:
-        for k in range(u.shape[0]):
-            w.up[k] = u[k] + dt * v[k] + c1 * a[k]
-            w.vp[k] = v[k] + c2 * a[k]
-            w.rhs[k] = 0.0
+        correct(scheme, w.up, w.vp, at, ut, vt)
 
 
 @step_piece
@@ -476,6 +506,8 @@ def _correct(scheme, track, vehicle, vsolve, wheels, state, w):
     for j in range(wheels.dof.shape[0]):
         add_window(w.y, 0, w.zstart[j], w.zlen[j], w.z[j], -oaf * state.force[j])
     backward(track.cols, track.inv_d, w.y, state.at, w.counter)
+    # α_m ≠ 0: the next predictor rows need M a_{n+1}, which the mass pass below forms
+    _finish_track(scheme, state, w, scheme.alpha_m == 0.0)
     for j in range(wheels.dof.shape[0]):
         if wheels.prescribed[j] == 0:
             fj = oaf * state.force[j]
@@ -483,7 +515,6 @@ def _correct(scheme, track, vehicle, vsolve, wheels, state, w):
                 w.av_new[vsolve.g_idx[q]] += fj * vsolve.g_val[q]
     if scheme.alpha_m != 0.0:
         mass_times(track.node_w, track.rail_m, track.lm_dofs, track.lm_values, state.at, state.mat)
-    correct(scheme, w.up, w.vp, state.at, state.ut, state.vt)
     correct(scheme, w.uvp, w.vvp, w.av_new, state.uv, state.vv)
     if scheme.generalised:  # the vehicle keeps the recursion of e_n (tens of DOFs)
         for k in range(w.work_v.shape[0]):
