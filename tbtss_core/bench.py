@@ -16,7 +16,9 @@ Each simulation case reports, beside the compiled run (median of ``repeats`` aft
   such solves (``solve_costs_per_step``).
 
 ``step-breakdown`` and ``step-breakdown-3d`` split a step's CPU time into its pieces
-(``tbtss_core.step_costs``). ``compare(new, old)`` gives the ratios new/old of every figure two
+(``tbtss_core.step_costs``). ``vertical-step`` and ``vertical-step-one-car`` give the vertical
+step in solve costs and HHT-α's extra over Newmark-β from interleaved pairs of loop-only runs,
+each beside its floor solve (:func:`vertical_step`). ``compare(new, old)`` gives the ratios new/old of every figure two
 runs share (``tbtss bench --compare OLD.json``).
 
 Adding a case is one line::
@@ -282,6 +284,83 @@ def step_breakdown(spec: dict, repeats: int = 3) -> dict:
             "load": {"before": load_before, "after": load_average()}}
 
 
+def loop_per_step(model) -> tuple[float, float]:
+    """CPU and wall seconds per step of the compiled loop alone: a run's chunks (``model.advance``)
+    after its start (assembly, factor, static equilibrium), so that no set-up estimate is
+    subtracted."""
+    from tbtss_core.dynamics.simulate import CHUNK_STEPS, _outputs
+
+    run = model.start(None)
+    out = _outputs(model, run)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    step = 0
+    while step < model.n_steps:
+        end = min(step + CHUNK_STEPS, model.n_steps)
+        if model.advance(step, end, run, out) != 0:
+            raise RuntimeError(f"the benchmark run diverged at step {int(out.stats[2])}")
+        step = end
+    return (time.process_time() - cpu0) / model.n_steps, (time.perf_counter() - wall0) / model.n_steps
+
+
+def vertical_step(spec: dict, pairs: int = 9) -> dict:
+    """The vertical step in solve costs and HHT-α's extra over Newmark-β, from interleaved pairs.
+
+    Each pair times the compiled loop alone (:func:`loop_per_step`) of the spec with Newmark-β
+    and with HHT-α (α = −0.1; the order alternates between pairs) and the floor solve before and
+    after the pair (``step_costs.floor_solve``); the figures are the medians of the pairs' ratios,
+    each made of CPU times measured seconds apart in this process, so that a changing load moves
+    them little.
+
+    Returns
+    -------
+    dict
+        ``solve_costs_per_step`` (Newmark), ``hht_solve_costs_per_step``, ``hht_extra`` (fraction),
+        ``cpu_seconds_per_step``, ``hht_cpu_seconds_per_step``, ``floor_cpu_seconds_per_step``
+        (medians), ``wall_seconds_per_step``, ``hht_wall_seconds_per_step`` (medians of the wall
+        times: stretched by the load, for reading beside the CPU figures), ``seconds`` (wall of the
+        whole case), ``pairs`` (every pair's figures), ``what``, ``load``.
+    """
+    from tbtss_core import step_costs
+    from tbtss_core.dynamics.vertical import initial_state
+
+    load_before = load_average()
+    wall0 = time.perf_counter()
+    models = [build_model(SimulationSpec.model_validate(
+        {**spec, "solver": {**spec.get("solver", {}), "scheme": scheme}})) for scheme in ("newmark", "hht")]
+    for model in models:
+        simulate(model)  # compile / warm the caches
+    factor = initial_state(models[0]).factor
+    rhs = np.random.default_rng(0).standard_normal(models[0].track.n_dof)
+    reps = min(models[0].n_steps, 2000)
+
+    def floor() -> float:
+        return step_costs.floor_solve([factor], [rhs], reps)
+
+    floor()
+    rows = []
+    for k in range(max(1, pairs)):
+        before = floor()
+        first, second = (0, 1) if k % 2 == 0 else (1, 0)
+        timing = {first: loop_per_step(models[first])}
+        timing[second] = loop_per_step(models[second])
+        solve = 0.5 * (before + floor())
+        rows.append({"newmark": timing[0][0], "hht": timing[1][0], "floor": solve,
+                     "newmark_wall": timing[0][1], "hht_wall": timing[1][1]})
+    return {"solve_costs_per_step": _median([r["newmark"] / r["floor"] for r in rows]),
+            "hht_solve_costs_per_step": _median([r["hht"] / r["floor"] for r in rows]),
+            "hht_extra": _median([r["hht"] / r["newmark"] for r in rows]) - 1.0,
+            "cpu_seconds_per_step": _median([r["newmark"] for r in rows]),
+            "hht_cpu_seconds_per_step": _median([r["hht"] for r in rows]),
+            "floor_cpu_seconds_per_step": _median([r["floor"] for r in rows]),
+            "wall_seconds_per_step": _median([r["newmark_wall"] for r in rows]),
+            "hht_wall_seconds_per_step": _median([r["hht_wall"] for r in rows]),
+            "seconds": time.perf_counter() - wall0, "steps": models[0].n_steps, "dof": models[0].n_dof, "pairs": rows,
+            "what": "medians over interleaved pairs of the compiled loop alone (CPU, no set-up) with Newmark-beta and "
+                    "HHT-alpha (alpha = -0.1), each pair beside the floor solve (one banded forward + backward "
+                    "substitution of the track factor, timed before and after the pair) in this process",
+            "load": {"before": load_before, "after": load_average()}}
+
+
 def _run_cost(spec: dict, repeats: int) -> dict:
     """Median CPU seconds of ``simulate`` on a built model (after a warm-up) and the run's size."""
     model = build_model(SimulationSpec.model_validate(spec))
@@ -345,6 +424,8 @@ CASES: dict[str, Callable[[int], dict]] = {
     "verification-train-3d": lambda repeats: simulation_case(_paper_run("1M1T", "3d"), repeats),
     "eight-car-train-3d": lambda repeats: simulation_case(_paper_run("4M4T", "3d"), repeats),
     "step-breakdown": lambda repeats: step_breakdown(_paper_run("1M1T"), repeats),
+    "vertical-step": lambda repeats: vertical_step(_paper_run("1M1T"), 3 * repeats),
+    "vertical-step-one-car": lambda repeats: vertical_step(ONE_CAR_BENCHMARK, 3 * repeats),
     "step-breakdown-3d": lambda repeats: step_breakdown(_paper_run("1M1T", "3d"), repeats),
     "cost-growth": cost_growth,
 }
@@ -425,6 +506,9 @@ def _summary_line(name: str, fig: dict) -> str:
         line += f"  careful loop cpu {fig['baseline_cpu_seconds']:7.2f} s ({fig['speedup_cpu']:4.1f}x)"
     if "floor" in fig:
         line += f"  floor {fig['floor']['cpu_seconds']:6.3f} s ({fig['solve_costs_per_step']:.2f} solves/step)"
+    if "hht_solve_costs_per_step" in fig:
+        line += (f"  {fig['solve_costs_per_step']:.2f} solves/step (HHT {fig['hht_solve_costs_per_step']:.2f}),"
+                 f" HHT {fig['hht_extra']:+.1%} (paired)")
     if "cost_vs_vertical_cpu" in fig:
         line += f"  {fig['cost_vs_vertical_cpu']:.2f}x the vertical model"
     if "shares" in fig:

@@ -79,9 +79,24 @@ def test_step_breakdown_splits_a_step_into_pieces_that_add_up(model):
     json.dumps(fig)
 
 
+def test_vertical_step_pairs_newmark_and_hht_runs_beside_the_floor():
+    spec = {"train": "1M", "speed_kmh": 250.0, "irregularity": {"spectrum": "none"}, "track": SHORT, "solver": BRIEF}
+    fig = bench.vertical_step(spec, pairs=2)
+    rows = fig["pairs"]
+    assert len(rows) == 2 and all(r["newmark"] > 0 and r["hht"] > 0 and r["floor"] > 0 for r in rows)
+    assert fig["hht_extra"] == pytest.approx(float(np.median([r["hht"] / r["newmark"] for r in rows])) - 1)
+    assert fig["solve_costs_per_step"] == pytest.approx(float(np.median([r["newmark"] / r["floor"] for r in rows])))
+    assert fig["solve_costs_per_step"] > 1.0  # a step costs more than its one banded solve
+    assert fig["cpu_seconds_per_step"] > 0 and fig["wall_seconds_per_step"] > 0 and fig["seconds"] > 0
+    assert "floor" in fig["what"] and "pairs" in fig["what"]
+    assert "HHT" in bench._summary_line("vertical-step", fig)
+    json.dumps(fig)
+
+
 def test_cases_are_registered_by_name_and_the_heavy_ones_run_only_when_named():
     assert {"verification-train", "eight-car-train", "verification-train-3d", "eight-car-train-3d",
-            "one-car-benchmark", "step-breakdown", "step-breakdown-3d", "cost-growth"} <= set(bench.CASES)
+            "one-car-benchmark", "step-breakdown", "step-breakdown-3d", "cost-growth", "vertical-step",
+            "vertical-step-one-car"} <= set(bench.CASES)
     default = bench.default_cases(list(bench.CASES))
     assert "eight-car-train-3d" not in default and "cost-growth" not in default and "verification-train" in default
     with pytest.raises(KeyError, match="unknown case"):
