@@ -362,8 +362,13 @@ def factor_ranking(delta: np.ndarray, factors: list[str]) -> list[str]:
 
 
 def sensitivity_findings(sens: dict) -> list[tuple[str, str, str]]:
-    """The paper's statements of Section 3.2 beside what our Δ table says: (statement, ours, agree?)."""
+    """The paper's statements of Section 3.2 beside what our Δ table says: (statement, ours, agree?).
+
+    A statement about factors the study does not vary is left out."""
     factors = sens["factors"]
+
+    def varies(*names: str) -> bool:
+        return all(name in factors for name in names)
 
     def table(kind: str) -> tuple[str, np.ndarray] | tuple[None, None]:
         requested = find_response(sens["responses"], kind)
@@ -380,7 +385,7 @@ def sensitivity_findings(sens: dict) -> list[tuple[str, str, str]]:
 
     out = []
     _, rail = table("displacement:rail.z")
-    if rail is not None:
+    if rail is not None and varies("k_pc", "k_b", "k_s"):
         ranking = factor_ranking(rail, factors)
         out.append(("rail displacement: k_s matters most, then k_pc, then k_b", " > ".join(ranking),
                     "yes" if ranking[:3] == ["k_s", "k_pc", "k_b"] else "no"))
@@ -391,7 +396,7 @@ def sensitivity_findings(sens: dict) -> list[tuple[str, str, str]]:
     for kind, what in (("acceleration:rail.z", "rail"), ("acceleration:ballast.z", "ballast"),
                        ("acceleration:subgrade.z", "subgrade")):
         _, delta = table(kind)
-        if delta is None:
+        if delta is None or not varies("k_pc", "k_b", "k_s", "c_b", "c_s"):
             continue
         ranking = factor_ranking(delta, factors)
         stiff = [f for f in ranking if f.startswith("k_")]
@@ -405,7 +410,7 @@ def sensitivity_findings(sens: dict) -> list[tuple[str, str, str]]:
         out.append((f"{what} acceleration: k_s, then k_pc, then k_b (damping of ballast and subgrade insensitive)",
                     " > ".join(ranking), agree))
     _, rail_acc = table("acceleration:rail.z")
-    if rail_acc is not None:
+    if rail_acc is not None and varies("c_pc"):
         change = trend(rail_acc, "c_pc")
         rank = factor_ranking(rail_acc, factors).index("c_pc") + 1
         out.append(("rail acceleration: c_pc is a great important factor; more c_pc, smaller rail acceleration",
@@ -413,7 +418,7 @@ def sensitivity_findings(sens: dict) -> list[tuple[str, str, str]]:
                     "yes" if change < 0 and rank <= 3 else ("direction only" if change < 0 else "no")))
     for kind, what in (("acceleration:ballast.z", "ballast"), ("acceleration:subgrade.z", "subgrade")):
         _, delta = table(kind)
-        if delta is None:
+        if delta is None or not varies("k_pc", "k_b"):
             continue
         changes = {f: trend(delta, f) for f in ("k_pc", "k_b")}
         out.append((f"{what} acceleration rises with k_pc and k_b",

@@ -25,6 +25,9 @@ from scripts.paper.case_text import CASE_QUANTITIES, alternatives_section, case_
 from scripts.paper.disagreements_text import disagreements_section
 from scripts.paper.figures import MM, display_label, display_scale, figure_irregularity
 from scripts.paper.markdown import markdown_table, percent_text
+from scripts.paper.model_comparison import DEFAULT_OUT as MODEL_COMPARISON
+from scripts.paper.model_comparison import sensitivity_by_model
+from scripts.paper.model_comparison_text import model_comparison_section
 from scripts.paper.paper_values import (
     PAPER_CASE,
     PAPER_DAMPING_DELTA_LIMIT,
@@ -55,7 +58,7 @@ def _runs_table(stores: Stores) -> list[str]:
               for role, label, section in (("verification", "verification", "3.1"),
                                            ("sensitivity", "sensitivity", "3.2"), ("case", "case study", "3.3"))]
     listed += [(f"k_s, c_s over irregularity seed {seed}", s) for seed, s in sorted(stores.seeds.items())]
-    listed += [("six factors on smooth track", stores.smooth)]
+    listed += [("six factors on smooth track", stores.smooth), ("sensitivity on the 3D model (§9)", stores.sensitivity_3d)]
     listed += [(f"alternative: {key}, {kind}", s) for key, kinds in stores.alternatives.items()
                for kind, s in kinds.items()]
     for role, study in listed:
@@ -153,6 +156,10 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
     lines += disagreements_section(stores, context)
     if CAR_BODY_RUNS.exists():
         lines += car_body_section(json.loads(CAR_BODY_RUNS.read_text()))
+    if stores.sensitivity is not None and stores.sensitivity_3d is not None:
+        lines += model_comparison_section(sensitivity_by_model(stores.sensitivity, stores.sensitivity_3d))
+    elif MODEL_COMPARISON.exists():
+        lines += model_comparison_section(json.loads(MODEL_COMPARISON.read_text()))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
     return out

@@ -91,12 +91,21 @@ ALTERNATIVES = {
 }
 
 
+def _on_left_line(requested: str) -> str:
+    """A vertical model's track response on the 3D model's left rail line (``rail.z@x`` → ``rail.left.z@x``)."""
+    variable, target = requested.split(":")
+    part, rest = target.split(".", 1)
+    return requested if part.startswith("car") else f"{variable}:{part}.left.{rest}"
+
+
 def supplementary_specs() -> dict[str, dict]:
     """The studies the report needs beside the three examples: name → spec (dict).
 
     - ``paper-seed-N``: k_s and c_s at S1, S7, S13 over another irregularity sample (seed N); its S7
       case is the deterministic run at the Table-2 means;
     - ``paper-smooth``: the six factors at S1, S7, S13 without irregularity (the quasi-static part);
+    - ``paper-sensitivity-3d``: the six factors at S1, S7, S13 on the 3D model (the paper's), for §9
+      (``model_comparison``; 18 runs of ~2 CPU minutes: the 78 would take ~2.5 CPU hours here);
     - ``paper-alt-KEY-case`` / ``paper-alt-KEY-ks``: the case study with its first
       ``ALTERNATIVE_POINTS`` GP points, and k_s, c_s at S1, S7, S13, under an alternative reading
       of the missing tables (``ALTERNATIVES``); ``paper-alt-KEY-smooth``: k_s, c_s under it on smooth track.
@@ -119,6 +128,14 @@ def supplementary_specs() -> dict[str, dict]:
     data["irregularity"] = {"spectrum": "none"}
     three_levels(data, "paper-smooth", "the six factors at S1, S7, S13 on smooth track", list(sensitivity["sensitivity"]
                                                                                              ["factors"]))
+    data = copy.deepcopy(sensitivity)
+    data.update(name="paper-sensitivity-3d", model="3d",
+                description="Paper Section 3.2 on the paper's 3D model: the six factors of paper-sensitivity at S1, S7, "
+                            "S13, the track responses on the left rail's line and the right rail's beside them")
+    data["sensitivity"] = {**data["sensitivity"], "n_levels": 3}
+    data["responses"] = [_on_left_line(r) for r in data["responses"]] + [
+        r.replace(".left.", ".right.") for r in map(_on_left_line, data["responses"]) if ":rail." in r]
+    specs[data["name"]] = data
     for key, (text, change) in ALTERNATIVES.items():
         data = change(copy.deepcopy(case))
         data.update(name=f"paper-alt-{key}-case", description=f"Case study, {ALTERNATIVE_POINTS} GP points, {text}")
@@ -272,6 +289,8 @@ class Stores:
     #: role ("verification", "sensitivity", "case") → the newest study of that example whose run has
     #: not finished, where the store holds no completed one
     unfinished: dict[str, Study] = field(default_factory=dict)
+    #: the sensitivity study on the 3D model (``paper-sensitivity-3d``, the report's §9)
+    sensitivity_3d: Study | None = None
 
     @classmethod
     def find(cls, store_dir: Path) -> Stores:
@@ -286,7 +305,7 @@ class Stores:
         unfinished = {role: s for role, name in EXAMPLES.items()
                       if main[role] is None and (s := opened(name, completed=False)) is not None}
         return cls(main["verification"], main["sensitivity"], main["case"], seeds, opened("paper-smooth"),
-                   alternatives, unfinished)
+                   alternatives, unfinished, opened("paper-sensitivity-3d"))
 
     def any_study(self) -> Study | None:
         """A paper study of the main irregularity sample (for Fig. 8: every paper study shares it)."""

@@ -1,0 +1,121 @@
+"""§9 of the report: the sensitivity study on the paper's 3D model beside the vertical one, from the
+figures of ``scripts/paper/model_comparison.py`` (their JSON)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from scripts.paper.markdown import markdown_table, percent_text
+from scripts.paper.paper_values import PAPER_DAMPING_DELTA_LIMIT, PAPER_KS_DELTA, PAPER_MODEL
+from scripts.paper.verdicts import Row
+
+TITLE = "## 9. The sensitivity study on the paper's 3D model"
+
+
+def _by_vertical_name(model: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    return {entry["vertical_name"]: entry for entry in model["responses"].values() if entry["vertical_name"]}
+
+
+def _ranking(delta: np.ndarray, factors: list[str]) -> str:
+    spread = np.nanmax(np.abs(delta), axis=1)
+    return " > ".join(factors[i] for i in np.argsort(-spread))
+
+
+def model_rows(figures: dict[str, Any]) -> list[Row]:
+    """The paper's sensitivity numbers (Section 3.2) with ours on the 3D model; the vertical model's as a
+    reading: the model explains a gap only if the 3D model moves ours toward the paper's by the gap."""
+    vertical, three_d = figures["models"]["vertical"], figures["models"]["3d"]
+    factors = three_d["factors"]
+    rail = next(name for name in _by_vertical_name(three_d) if name.startswith("displacement:rail.z"))
+    v, d = _by_vertical_name(vertical)[rail], _by_vertical_name(three_d)[rail]
+    rows = []
+    for level, paper in PAPER_KS_DELTA.items() if "k_s" in factors else ():
+        which = 0 if level == 1 else -1
+        k_s = three_d["values"][factors.index("k_s")][which]
+        rows.append(Row("3.2", f"Δ of the peak rail displacement, k_s at S{level} ({k_s * 1e-6:.0f} MN/m)", paper,
+                        d["delta_percent"][factors.index("k_s")][which], "%",
+                        readings={"vertical model": v["delta_percent"][factors.index("k_s")][which]}))
+    for name in (f for f in ("c_b", "c_s") if f in factors):
+        i = factors.index(name)
+        rows.append(Row("3.2", f"max \\|Δ\\| of the peak rail displacement, {name}", PAPER_DAMPING_DELTA_LIMIT,
+                        float(np.nanmax(np.abs(d["delta_percent"][i]))), "%", limit=True,
+                        readings={"vertical model": float(np.nanmax(np.abs(v["delta_percent"][i])))}))
+    return rows
+
+
+def model_comparison_section(figures: dict[str, Any]) -> list[str]:
+    """The section's lines: the runs, Δ at the lowest and highest level per model, the paper's numbers,
+    the paper's findings under both models."""
+    models = figures["models"]
+    vertical, three_d = models["vertical"], models["3d"]
+    factors, n_levels = three_d["factors"], len(three_d["values"][0])
+    ratio = (three_d["median_seconds"] / vertical["median_seconds"]
+             if three_d.get("median_seconds") and vertical.get("median_seconds") else float("nan"))
+    lines = [TITLE, "",
+             f"§3's study, run again on the 3D model (`{three_d['study_id']}`, the paper's kind of model: "
+             f"{PAPER_MODEL['dof_per_car']} DOF per car, {PAPER_MODEL['contact']}) beside a fresh run of the vertical "
+             f"one (`{vertical['study_id']}`): {len(factors)} factors × {n_levels} levels, the "
+             f"{three_d['cars']}-car train ({three_d['train']}) at {three_d['speed_kmh']:g} km/h, irregularity seed "
+             f"{three_d['irregularity_seed']}, integrator {three_d['integrator']}, both with the same start and run-in. "
+             "The 3D model's track responses are on the left rail's line, whose vertical irregularity is the "
+             "vertical profile plus half the cross-level (the 3D model also has alignment and gauge); the vertical "
+             "model's half track has the vertical profile only. So a difference below is the 3D model *and* the "
+             "lateral and cross-level irregularity it takes, which is what the paper's model has.", "",
+             f"Cost: median {three_d['median_seconds']:.1f} s per simulation in 3D against "
+             f"{vertical['median_seconds']:.1f} s in vertical ({ratio:.1f}×; wall seconds per point on the 2-worker "
+             f"local cluster, other work beside it), {three_d['simulation_hours']:.2f} and "
+             f"{vertical['simulation_hours']:.2f} simulation hours in all.", ""]
+
+    header = ["response", "model", *[f"{f}: S1 / S{n_levels}" for f in factors], "ranking (max \\|Δ\\|)",
+              "peak at the reference"]
+    rows = []
+    by_name = {"vertical": _by_vertical_name(vertical), "3d": _by_vertical_name(three_d)}
+    for name, entry3 in by_name["3d"].items():
+        for label, entry in (("3D", entry3), ("vertical", by_name["vertical"].get(name))):
+            if entry is None:
+                continue
+            delta = np.asarray(entry["delta_percent"], dtype=float)
+            where = f", over {entry['window_s'][0]:.2f}–{entry['window_s'][1]:.2f} s" if entry["window_s"] else ""
+            rows.append([f"`{name}`{where}", label, *[f"{delta[f, 0]:+.3g} / {delta[f, -1]:+.3g}"
+                                                      for f in range(len(factors))],
+                         _ranking(delta, factors), f"{entry['reference_peak']:.4g}"])
+    for requested, entry in three_d["responses"].items():
+        if entry["vertical_name"] is None:
+            delta = np.asarray(entry["delta_percent"], dtype=float)
+            rows.append([f"`{requested}`", "3D", *[f"{delta[f, 0]:+.3g} / {delta[f, -1]:+.3g}"
+                                                   for f in range(len(factors))],
+                         _ranking(delta, factors), f"{entry['reference_peak']:.4g}"])
+    lines += [f"Δ [%] (Eq. 25) at the lowest and highest level against S{three_d['reference_level']}; the car body "
+              "over car 1's own passage of the zone, the track over the whole run; peaks in SI units (m, m/s²):",
+              ""] + markdown_table(header, rows)
+
+    table = []
+    for row in model_rows(figures):
+        vertical_value = row.readings["vertical model"]
+        if row.limit:
+            verdict = row.verdict()
+            table.append([row.quantity, f"< {row.paper:g} %", f"{row.ours:.2g} %", f"{vertical_value:.2g} %",
+                          f"3D {verdict}; vertical {'meets it' if abs(vertical_value) < row.paper else 'exceeds it'}"])
+            continue
+        gap = row.paper - vertical_value
+        moved = row.ours - vertical_value
+        if Row(row.section, row.quantity, row.paper, vertical_value, row.unit).moves_to_paper({"3d": row.ours}):
+            verdict = "explains the vertical model's gap (3D reaches the paper's value)"
+        elif moved * gap > 0:
+            verdict = f"moves toward the paper by {abs(moved):.1f} of the vertical model's {abs(gap):.1f} points"
+        else:
+            verdict = f"moves away from the paper by {abs(moved):.1f} points"
+        table.append([row.quantity, f"{row.paper:+.0f} %", percent_text(row.ours, 1), percent_text(vertical_value, 1),
+                      verdict])
+    lines += ["The paper's numbers of Section 3.2 on both models (the rail displacement at the pad):", ""]
+    lines += markdown_table(["quantity", "paper", "ours, 3D", "ours, vertical", "the model"], table)
+
+    findings3 = {f[0]: f for f in three_d["findings"]}
+    findings_v = {f[0]: f for f in vertical["findings"]}
+    rows = [[statement, findings3[statement][1], findings3[statement][2],
+             *(findings_v[statement][1:] if statement in findings_v else ("–", "–"))] for statement in findings3]
+    lines += ["The paper's findings of Section 3.2 on both models:", ""]
+    lines += markdown_table(["the paper", "ours, 3D", "agree", "ours, vertical", "agree"], rows)
+    return lines
