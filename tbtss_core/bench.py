@@ -317,14 +317,14 @@ def vertical_step(spec: dict, pairs: int = 9) -> dict:
         ``solve_costs_per_step`` (Newmark), ``hht_solve_costs_per_step``, ``hht_extra`` (fraction),
         ``cpu_seconds_per_step``, ``hht_cpu_seconds_per_step``, ``floor_cpu_seconds_per_step``
         (medians), ``wall_seconds_per_step``, ``hht_wall_seconds_per_step`` (medians of the wall
-        times: stretched by the load, for reading beside the CPU figures), ``seconds`` (wall of the
-        whole case), ``pairs`` (every pair's figures), ``what``, ``load``.
+        times: stretched by the load, for reading beside the CPU figures), ``seconds`` and
+        ``cpu_seconds`` (wall and CPU of the whole case), ``pairs`` (every pair's figures), ``what``, ``load``.
     """
     from tbtss_core import step_costs
     from tbtss_core.dynamics.vertical import initial_state
 
     load_before = load_average()
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     models = [build_model(SimulationSpec.model_validate(
         {**spec, "solver": {**spec.get("solver", {}), "scheme": scheme}})) for scheme in ("newmark", "hht")]
     for model in models:
@@ -354,7 +354,8 @@ def vertical_step(spec: dict, pairs: int = 9) -> dict:
             "floor_cpu_seconds_per_step": _median([r["floor"] for r in rows]),
             "wall_seconds_per_step": _median([r["newmark_wall"] for r in rows]),
             "hht_wall_seconds_per_step": _median([r["hht_wall"] for r in rows]),
-            "seconds": time.perf_counter() - wall0, "steps": models[0].n_steps, "dof": models[0].n_dof, "pairs": rows,
+            "seconds": time.perf_counter() - wall0, "cpu_seconds": time.process_time() - cpu0,
+            "steps": models[0].n_steps, "dof": models[0].n_dof, "pairs": rows,
             "what": "medians over interleaved pairs of the compiled loop alone (CPU, no set-up) with Newmark-beta and "
                     "HHT-alpha (alpha = -0.1), each pair beside the floor solve (one banded forward + backward "
                     "substitution of the track factor, timed before and after the pair) in this process",

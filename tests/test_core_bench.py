@@ -88,6 +88,7 @@ def test_vertical_step_pairs_newmark_and_hht_runs_beside_the_floor():
     assert fig["solve_costs_per_step"] == pytest.approx(float(np.median([r["newmark"] / r["floor"] for r in rows])))
     assert fig["solve_costs_per_step"] > 1.0  # a step costs more than its one banded solve
     assert fig["cpu_seconds_per_step"] > 0 and fig["wall_seconds_per_step"] > 0 and fig["seconds"] > 0
+    assert fig["cpu_seconds"] > 2 * len(rows) * fig["steps"] * fig["cpu_seconds_per_step"] * 0.5
     assert "floor" in fig["what"] and "pairs" in fig["what"]
     assert "HHT" in bench._summary_line("vertical-step", fig)
     json.dumps(fig)
