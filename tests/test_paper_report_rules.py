@@ -71,3 +71,16 @@ def test_the_car_body_bounce_is_the_two_stage_suspension_closed_form(preset):
     assert bounce["wavelengths"][0] == pytest.approx(speed / expected, rel=1e-12)
     # a car body bounce sits near 1 Hz; at 250 km/h its wavelength is tens of metres, not 69 m by rote
     assert 0.5 < expected < 1.5
+
+
+def test_the_json_sections_are_rewritten_in_place_and_the_rest_is_kept(tmp_path):
+    """§8–§10 come from JSON figures; they can be regenerated when the stores behind the rest are gone."""
+    from scripts.paper import report
+
+    out = tmp_path / "report.md"
+    out.write_text("# Report\n\nkeep this\n\n## 7. Disagreements\n\nand this\n\n## 8. stale\n\nold text\n", encoding="utf-8")
+    report.update_json_sections(out)
+    text = out.read_text(encoding="utf-8")
+    assert "keep this" in text and "and this" in text and "old text" not in text and "## 8. stale" not in text
+    assert text.count("## 8. ") == 1 and "## 8. The car body acceleration" in text      # docs/figures/paper's JSON
+    assert report.main(["--json-sections-only", "--out", str(out)]) == 0 and out.read_text(encoding="utf-8") == text

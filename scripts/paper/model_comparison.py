@@ -1,16 +1,20 @@
-"""The paper's sensitivity study on its own 3D model beside the vertical one (the report's §9).
+"""The paper's studies on its own 3D model beside the vertical one (the report's §9 and §10).
 
-``paper-sensitivity-3d`` (``studies.supplementary_specs``) is the bundled ``paper-sensitivity`` with
-``model: "3d"``: the same 78 one-at-a-time runs of the 8-car train, its track responses on the left
-rail's line (``rail.left.z@x=37.5``, …) and the right rail's displacement and acceleration beside
-them. ``sensitivity_by_model`` computes, for both studies, what the report's §3 computes for the
-vertical one (``analyses.sensitivity_figures``, ``three_levels``, ``sensitivity_findings``), with
-the 3D responses named by their vertical equivalent where there is one, and writes it as JSON, so
-the section (``model_comparison_text``) can be generated without the stores, which a 3D run of the
-study makes expensive to keep (~2.5 CPU hours on this machine).
+- §9: ``paper-sensitivity-3d`` (``studies.supplementary_specs``) is the bundled ``paper-sensitivity``
+  with ``model: "3d"`` at S1, S7, S13 of each factor (18 runs of the 8-car train), its track
+  responses on the left rail's line (``rail.left.z@x=37.5``, …) and the right rail's displacement
+  and acceleration beside them. ``sensitivity_by_model`` computes for both studies what §3 computes
+  for the vertical one (``analyses.sensitivity_figures``, ``sensitivity_findings``), at the 3D
+  study's levels, the 3D responses named by their vertical equivalent where there is one.
+- §10: ``paper-case-3d`` is the case study's first ``studies.CASE_BY_MODEL_POINTS`` GP points on the
+  3D model; ``case_by_model`` puts its bounds at the peaks beside the vertical model's over the same
+  points (``paper-case-study``'s first n, or ``paper-case-vertical``).
+
+The figures are written as JSON, so the sections (``model_comparison_text``) can be generated
+without the stores, which the 3D runs make expensive to keep (~2 CPU minutes per 8-car run here).
 
 ``python -m scripts.paper.model_comparison --store DIR [--out FILE]`` reads the newest completed
-``paper-sensitivity`` and ``paper-sensitivity-3d`` in the store.
+studies of those names in the store.
 """
 
 from __future__ import annotations
@@ -23,14 +27,23 @@ from typing import Any
 
 import numpy as np
 
-from scripts.paper.analyses import sensitivity_figures, sensitivity_findings
+from scripts.paper.analyses import (
+    bounds_at_peak,
+    case_window,
+    pdem_of_first_points,
+    sensitivity_figures,
+    sensitivity_findings,
+)
 from scripts.paper.studies import EXAMPLES, Study, find_study
 
 REPO = Path(__file__).resolve().parent.parent.parent
-DEFAULT_OUT = REPO / "docs" / "figures" / "paper" / "sensitivity_by_model.json"
+DEFAULT_OUT = REPO / "docs" / "figures" / "paper" / "by_model.json"
 
 #: The 3D study's name (a supplementary study of ``studies.supplementary_specs``).
 SENSITIVITY_3D = "paper-sensitivity-3d"
+
+#: The case study on the 3D model, and its vertical twin over the same points (``studies.supplementary_specs``).
+CASE_3D, CASE_VERTICAL = "paper-case-3d", "paper-case-vertical"
 
 #: The side whose line stands for the vertical model's half track.
 SIDE = "left"
@@ -139,18 +152,71 @@ def sensitivity_by_model(vertical: Study, three_d: Study) -> dict[str, Any]:
     return {"models": {"vertical": model_figures(vertical, levels), "3d": model_figures(three_d)}}
 
 
+def by_model(store_dir: Path) -> dict[str, Any]:
+    """The figures of every pair the store holds: ``sensitivity`` (``sensitivity_by_model``) and ``case``
+    (``case_by_model``, with ``paper-case-study`` as the vertical study if it is there, else
+    ``paper-case-vertical``)."""
+    def opened(*names: str) -> Study | None:
+        study_id = next((i for name in names if (i := find_study(store_dir, name)) is not None), None)
+        return None if study_id is None else Study.open(store_dir, study_id)
+
+    out: dict[str, Any] = {}
+    vertical, three_d = opened(EXAMPLES["sensitivity"]), opened(SENSITIVITY_3D)
+    if vertical is not None and three_d is not None:
+        out["sensitivity"] = sensitivity_by_model(vertical, three_d)
+    vertical, three_d = opened(EXAMPLES["case"], CASE_VERTICAL), opened(CASE_3D)
+    if vertical is not None and three_d is not None:
+        out["case"] = case_by_model(vertical, three_d)
+    return out
+
+
+def case_by_model(vertical: Study, three_d: Study) -> dict[str, Any]:
+    """The case study's bounds at the peaks (``analyses.bounds_at_peak``) on both models, over the same
+    GP points: the 3D study's n stored points, and the vertical study's first n (the GP set is nested,
+    so a larger vertical study gives its first n points' PDEM, ``analyses.pdem_of_first_points``)."""
+    if vertical.spec.model == three_d.spec.model:
+        raise ValueError(f"both studies are of the {vertical.spec.model} model")
+    n = three_d.spec.design.n
+    if (vertical.spec.design.method, vertical.spec.design.seed) != (three_d.spec.design.method,
+                                                                    three_d.spec.design.seed) \
+            or vertical.spec.design.n < n or vertical.spec.random_parameters != three_d.spec.random_parameters:
+        raise ValueError("the two case studies do not share their first points")
+    out: dict[str, Any] = {"n": n, "models": {}}
+    for label, study in (("vertical", vertical), ("3d", three_d)):
+        time = study.time("pdem")
+        responses = {}
+        for requested in study.spec.responses:
+            name = vertical_equivalent(requested) if study.spec.model == "3d" else requested
+            if name is None:
+                continue
+            window = case_window(study, requested)
+            if study.spec.design.n == n:
+                stats = study.statistics("pdem", requested)
+            else:
+                pdem = pdem_of_first_points(study, requested, n)
+                stats = {b: getattr(pdem, b) for b in ("mean", "std", "lower", "upper")}
+            responses[name] = {"requested": requested, "window_s": list(window),
+                               "at_peak": bounds_at_peak(stats, time, window)}
+        times = study.run_times()
+        out["models"][label] = {"study_id": study.study_id, "model": study.spec.model, "design_n": study.spec.design.n,
+                                "responses": responses, "median_seconds": times.get("median_seconds"),
+                                "p_target": study.spec.pdem.p_target}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--store", required=True, type=Path)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
-    found = {name: find_study(args.store, name) for name in (EXAMPLES["sensitivity"], SENSITIVITY_3D)}
-    missing = [name for name, study_id in found.items() if study_id is None]
-    if missing:
-        parser.error(f"no completed {' or '.join(missing)} in {args.store}")
-    figures = sensitivity_by_model(*(Study.open(args.store, found[name]) for name in found))
+    figures = by_model(args.store)
+    if "sensitivity" not in figures and "case" not in figures:
+        parser.error(f"no completed pair of {EXAMPLES['sensitivity']} and {SENSITIVITY_3D}, or of a vertical case study "
+                     f"and {CASE_3D}, in {args.store}")
+    # a store holding one pair keeps the other pair's figures as they were written
+    written = json.loads(args.out.read_text()) if args.out.exists() else {}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
+    args.out.write_text(json.dumps({**written, **figures}, indent=1, sort_keys=True) + "\n")
     print(args.out)
     return 0
 

@@ -1,5 +1,5 @@
-"""§9 of the report: the sensitivity study on the paper's 3D model beside the vertical one, from the
-figures of ``scripts/paper/model_comparison.py`` (their JSON)."""
+"""§9 and §10 of the report: the sensitivity study and the case study on the paper's 3D model beside
+the vertical one, from the figures of ``scripts/paper/model_comparison.py`` (their JSON)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from scripts.paper.markdown import markdown_table, percent_text
-from scripts.paper.paper_values import PAPER_DAMPING_DELTA_LIMIT, PAPER_KS_DELTA, PAPER_MODEL
+from scripts.paper.paper_values import PAPER_CASE, PAPER_DAMPING_DELTA_LIMIT, PAPER_KS_DELTA, PAPER_MODEL, paper_at_peak
 from scripts.paper.verdicts import Row
 
 TITLE = "## 9. The sensitivity study on the paper's 3D model"
@@ -118,4 +118,56 @@ def model_comparison_section(figures: dict[str, Any]) -> list[str]:
              *(findings_v[statement][1:] if statement in findings_v else ("–", "–"))] for statement in findings3]
     lines += ["The paper's findings of Section 3.2 on both models:", ""]
     lines += markdown_table(["the paper", "ours, 3D", "agree", "ours, vertical", "agree"], rows)
+    return lines
+
+
+CASE_TITLE = "## 10. The case study on the paper's 3D model"
+
+#: (key of ``bounds_at_peak``, label, in percent of |mean|) of the case-study table.
+_CASE_QUANTITIES = (("magnitude", "\\|mean\\|", False), ("outer", "\\|outer bound\\|", False),
+                    ("inner", "\\|inner bound\\|", False), ("spread", "upper − lower", False),
+                    ("up_percent", "outer bound beyond \\|mean\\| [% of \\|mean\\|]", True),
+                    ("down_percent", "inner bound short of \\|mean\\| [% of \\|mean\\|]", True))
+
+
+def _model_verdict(paper: float, three_d: float, vertical: float) -> str:
+    """Whether the 3D model explains the vertical model's gap to the paper (the report's rule)."""
+    if Row("3.3", "", paper, vertical, "").moves_to_paper({"3d": three_d}):
+        return "explains the vertical model's gap"
+    if (three_d - vertical) * (paper - vertical) > 0:
+        return f"toward the paper by {abs(three_d - vertical) / abs(paper - vertical):.0%} of the gap"
+    return "away from the paper"
+
+
+def case_by_model_section(figures: dict[str, Any]) -> list[str]:
+    """The case study's bounds at the peaks on both models over the same first GP points, with the paper's."""
+    models, n = figures["models"], figures["n"]
+    three_d, vertical = models["3d"], models["vertical"]
+    p = three_d["p_target"]
+    lines = [CASE_TITLE, "",
+             f"The case study (§4) on the 3D model over its first {n} GP points (`{three_d['study_id']}`), beside the "
+             f"vertical model over the same {n} points (`{vertical['study_id']}`"
+             + (f", the first {n} of its {vertical['design_n']}" if vertical["design_n"] != n else "")
+             + f"); {100 * p:.2f} % bounds at the peak of |mean| (car 1's body over its own passage of the zone, the "
+             "track over the train's). The GP set is nested, so these are the first points of the paper-size "
+             f"study; at {n} points the bounds are coarse (§4 shows how they move from 50 to 800 points on the "
+             "vertical model), so the table compares the two models at equal n, not either with its converged value. "
+             "The 3D model's track responses are on the left rail's line (§9). A 3D run of the 8-car train costs "
+             f"{three_d['median_seconds']:.0f} s against {vertical['median_seconds']:.0f} s (median wall seconds per "
+             "point here), which is why the 800 points were not run on it.", ""]
+    rows = []
+    for name, entry3 in three_d["responses"].items():
+        entry_v = vertical["responses"].get(name)
+        if entry_v is None:
+            continue
+        key = name.split("@")[0]
+        paper = paper_at_peak(key) if key in PAPER_CASE else None
+        for quantity, label, percent in _CASE_QUANTITIES:
+            a, b = entry3["at_peak"][quantity], entry_v["at_peak"][quantity]
+            shown = (lambda v: f"{v:+.1f} %") if percent else (lambda v: f"{v:.4g}")
+            paper_value = paper[quantity] if paper is not None else None
+            rows.append([f"`{name}`", label, "–" if paper_value is None else shown(paper_value), shown(a), shown(b),
+                         "–" if paper_value is None else _model_verdict(paper_value, a, b)])
+    lines += markdown_table(["response", "at the peak (SI units)", "paper", f"ours, 3D, n = {n}",
+                             f"ours, vertical, n = {n}", "the 3D model"], rows)
     return lines

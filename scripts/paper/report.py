@@ -26,8 +26,8 @@ from scripts.paper.disagreements_text import disagreements_section
 from scripts.paper.figures import MM, display_label, display_scale, figure_irregularity
 from scripts.paper.markdown import markdown_table, percent_text
 from scripts.paper.model_comparison import DEFAULT_OUT as MODEL_COMPARISON
-from scripts.paper.model_comparison import sensitivity_by_model
-from scripts.paper.model_comparison_text import model_comparison_section
+from scripts.paper.model_comparison import by_model
+from scripts.paper.model_comparison_text import case_by_model_section, model_comparison_section
 from scripts.paper.paper_values import (
     PAPER_CASE,
     PAPER_DAMPING_DELTA_LIMIT,
@@ -154,12 +154,7 @@ def build_report(store_dir: Path, out: Path = DEFAULT_OUT, figures: Path = DEFAU
     lines += ["## The paper's numbers beside ours", ""] + comparison_table(rows) + body
     lines += alternatives_section(stores, context)
     lines += disagreements_section(stores, context)
-    if CAR_BODY_RUNS.exists():
-        lines += car_body_section(json.loads(CAR_BODY_RUNS.read_text()))
-    if stores.sensitivity is not None and stores.sensitivity_3d is not None:
-        lines += model_comparison_section(sensitivity_by_model(stores.sensitivity, stores.sensitivity_3d))
-    elif MODEL_COMPARISON.exists():
-        lines += model_comparison_section(json.loads(MODEL_COMPARISON.read_text()))
+    lines += json_sections(by_model(store_dir))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
     return out
@@ -327,6 +322,35 @@ def comparison_table(rows: list[Row]) -> list[str]:
                    "irregularity sample: ours over other seeds; notes", "verdict", "explanation"], table)
 
 
+#: The first of the sections that come from figures kept as JSON (they end the report).
+JSON_SECTIONS_START = "## 8. "
+
+
+def json_sections(model_figures: dict[str, Any] | None = None) -> list[str]:
+    """§8–§10, from the figures kept as JSON (``car_body_runs``, ``model_comparison``); the 3D studies'
+    figures given (from a store) replace the JSON's."""
+    lines: list[str] = []
+    if CAR_BODY_RUNS.exists():
+        lines += car_body_section(json.loads(CAR_BODY_RUNS.read_text()))
+    figures = {**(json.loads(MODEL_COMPARISON.read_text()) if MODEL_COMPARISON.exists() else {}),
+               **(model_figures or {})}
+    if "sensitivity" in figures:
+        lines += model_comparison_section(figures["sensitivity"])
+    if "case" in figures:
+        lines += case_by_model_section(figures["case"])
+    return lines
+
+
+def update_json_sections(out: Path = DEFAULT_OUT) -> Path:
+    """Rewrite only the report's last sections, those from JSON figures (§8–§10), in an existing report:
+    for when the stores behind the rest are not at hand. Everything before §8 is left as it was."""
+    text = out.read_text(encoding="utf-8")
+    start = text.find(JSON_SECTIONS_START)
+    head = (text if start < 0 else text[:start]).rstrip() + "\n\n"
+    out.write_text(head + "\n".join(json_sections()).rstrip() + "\n", encoding="utf-8")
+    return out
+
+
 def _explain(row: Row) -> str:
     """The fallback of a row that needs an explanation and has none of its own (every builder sets one)."""
     if row.verdict() in ("within the reconstruction", "meets it", "–"):
@@ -336,12 +360,19 @@ def _explain(row: Row) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--store", required=True, type=Path, help="the store holding the paper studies")
+    parser.add_argument("--store", type=Path, help="the store holding the paper studies")
+    parser.add_argument("--json-sections-only", action="store_true",
+                        help="rewrite only the sections from JSON figures (§8–§10) of the existing report; no store")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="the report (Markdown)")
     parser.add_argument("--figures", type=Path, default=DEFAULT_FIGURES, help="folder of the report's figures")
     parser.add_argument("--run-missing", action="store_true",
                         help="first run the supplementary studies that are not in the store yet")
     args = parser.parse_args(argv)
+    if args.json_sections_only:
+        print(update_json_sections(args.out))
+        return 0
+    if args.store is None:
+        parser.error("--store is required (or --json-sections-only)")
     if args.run_missing:
         run_missing(args.store)
     path = build_report(args.store, args.out, args.figures)

@@ -37,6 +37,11 @@ CASE_SIZES = (50, 100, 200, 400, 800)
 ALTERNATIVE_POINTS = 50
 
 
+#: Points of the case study on the 3D model and of its vertical twin (§10; a 3D run of the 8-car train
+#: is ~2 CPU minutes here, so the 800 points would be ~26 CPU hours).
+CASE_BY_MODEL_POINTS = 25
+
+
 def _alternative_track(data: dict) -> dict:
     """k_b, c_b, k_s, c_s read as acting per rail seat (parameters.md §1.6): per sleeper, twice the value."""
     track = data.setdefault("track", {})
@@ -106,6 +111,8 @@ def supplementary_specs() -> dict[str, dict]:
     - ``paper-smooth``: the six factors at S1, S7, S13 without irregularity (the quasi-static part);
     - ``paper-sensitivity-3d``: the six factors at S1, S7, S13 on the 3D model (the paper's), for §9
       (``model_comparison``; 18 runs of ~2 CPU minutes: the 78 would take ~2.5 CPU hours here);
+    - ``paper-case-3d`` / ``paper-case-vertical``: the case study's first ``CASE_BY_MODEL_POINTS``
+      GP points on either model (§10);
     - ``paper-alt-KEY-case`` / ``paper-alt-KEY-ks``: the case study with its first
       ``ALTERNATIVE_POINTS`` GP points, and k_s, c_s at S1, S7, S13, under an alternative reading
       of the missing tables (``ALTERNATIVES``); ``paper-alt-KEY-smooth``: k_s, c_s under it on smooth track.
@@ -136,6 +143,14 @@ def supplementary_specs() -> dict[str, dict]:
     data["responses"] = [_on_left_line(r) for r in data["responses"]] + [
         r.replace(".left.", ".right.") for r in map(_on_left_line, data["responses"]) if ":rail." in r]
     specs[data["name"]] = data
+    for model in ("3d", "vertical"):
+        data = copy.deepcopy(case)
+        data.update(name=f"paper-case-{model}", model=model,
+                    description=f"Case study on the {model} model, its first {CASE_BY_MODEL_POINTS} GP points (§10)")
+        data["design"] = {**data["design"], "n": CASE_BY_MODEL_POINTS}
+        if model == "3d":
+            data["responses"] = [_on_left_line(r) for r in data["responses"]]
+        specs[data["name"]] = data
     for key, (text, change) in ALTERNATIVES.items():
         data = change(copy.deepcopy(case))
         data.update(name=f"paper-alt-{key}-case", description=f"Case study, {ALTERNATIVE_POINTS} GP points, {text}")
