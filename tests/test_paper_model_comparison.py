@@ -111,3 +111,63 @@ def test_the_section_shows_both_models_the_papers_numbers_and_the_right_rail(pai
     assert ks.ours == models["3d"]["responses"]["displacement:rail.left.z@x=10"]["delta_percent"][i][0]
     assert ks.readings["vertical model"] == models["vertical"]["responses"]["displacement:rail.z@x=10"][
         "delta_percent"][i][0]
+
+
+def _reduced_case_pair() -> tuple[dict, dict]:
+    """The case study at test size on both models: 3D over the first 4 GP points, vertical over 6."""
+    data = copy.deepcopy(example_data("paper-case-study"))
+    data.update(train="1M1T", track={**data["track"], **REDUCED_TRACK}, solver={**data["solver"], "dt": 2.0e-4},
+                name=model_comparison.CASE_VERTICAL, design={**data["design"], "n": 6},
+                responses=["displacement:car1.body.z", "acceleration:car1.body.z", "displacement:rail.z@x=10"])
+    three_d = copy.deepcopy(data)
+    three_d.update(name=model_comparison.CASE_3D, model="3d", design={**data["design"], "n": 4},
+                   responses=["displacement:car1.body.z", "acceleration:car1.body.z", "displacement:rail.left.z@x=10",
+                              "displacement:rail.right.z@x=10"])
+    return data, three_d
+
+
+@pytest.fixture(scope="module")
+def case_pair(tmp_path_factory, dask_client):
+    store_dir = tmp_path_factory.mktemp("case-by-model")
+    opened = []
+    for data in _reduced_case_pair():
+        study_id = runner.create_study(data, store_dir)
+        summary = runner.wait(runner.submit(dask_client, store_dir, study_id), None, store_dir)
+        assert summary["status"] == "completed", summary
+        opened.append(Study.open(store_dir, study_id))
+    return store_dir, opened
+
+
+def test_the_case_study_on_both_models_over_the_same_first_points(case_pair, tmp_path):
+    from scripts.paper.analyses import bounds_at_peak, case_window, pdem_of_first_points
+
+    store_dir, (vertical, three_d) = case_pair
+    figures = model_comparison.case_by_model(vertical, three_d)
+    assert figures["n"] == 4 and set(figures["models"]["3d"]["responses"]) == {
+        "displacement:car1.body.z", "acceleration:car1.body.z", "displacement:rail.z@x=10"}
+    # the 3D study's own stored PDEM; the vertical one re-solved over its first 4 of 6 points
+    requested = "displacement:rail.left.z@x=10"
+    stored = three_d.statistics("pdem", requested)
+    assert figures["models"]["3d"]["responses"]["displacement:rail.z@x=10"]["at_peak"] == \
+        bounds_at_peak(stored, three_d.time("pdem"), case_window(three_d, requested))
+    first = pdem_of_first_points(vertical, "displacement:rail.z@x=10", 4)
+    vertical_peak = figures["models"]["vertical"]["responses"]["displacement:rail.z@x=10"]["at_peak"]
+    assert vertical_peak == bounds_at_peak({b: getattr(first, b) for b in ("mean", "std", "lower", "upper")},
+                                           vertical.time("pdem"), case_window(vertical, "displacement:rail.z@x=10"))
+    assert vertical_peak != bounds_at_peak(vertical.statistics("pdem", "displacement:rail.z@x=10"), vertical.time("pdem"),
+                                           case_window(vertical, "displacement:rail.z@x=10"))
+    # the rail goes down under the train on either model, within the bounds
+    for model in figures["models"].values():
+        rail = model["responses"]["displacement:rail.z@x=10"]["at_peak"]
+        assert rail["lower"] <= rail["mean"] < 0 and rail["mean"] <= rail["upper"], rail
+    text = "\n".join(model_comparison_text.case_by_model_section(json.loads(json.dumps(figures))))
+    assert model_comparison_text.CASE_TITLE in text and three_d.study_id in text and "first 4 of its 6" in text
+    assert "6.99 mm" not in text and "0.00699" in text          # the paper's 6.99 mm car body, in SI units
+    with pytest.raises(ValueError, match="share"):
+        model_comparison.case_by_model(three_d, vertical)    # 6 points of the 3D study are not there
+    # the command line writes both pairs' figures a store holds, and keeps a pair the store has not
+    out = tmp_path / "by_model.json"
+    out.write_text(json.dumps({"sensitivity": {"kept": True}}))
+    assert model_comparison.main(["--store", str(store_dir), "--out", str(out)]) == 0
+    written = json.loads(out.read_text())
+    assert written["sensitivity"] == {"kept": True} and written["case"]["n"] == 4
