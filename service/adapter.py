@@ -449,7 +449,10 @@ class StudyService:
             await self._submit(study_id)
             return
         log.info("study %s: following the graph %s submitted before this process started", study_id, token)
-        await self._follow(study_id, graph.StudyRun(study_id, path, token, {"summary": [final]}, final, self.client))
+        # the design's future too: until it ends the design task writes the root attributes (StudyRun.design_ended)
+        design = Future(graph.design_key(token), self.client)
+        await self._follow(study_id, graph.StudyRun(study_id, path, token, {"design": [design], "summary": [final]},
+                                                    final, self.client))
 
     async def _follow(self, study_id: str, run) -> None:
         self._runs[study_id] = run
@@ -468,7 +471,8 @@ class StudyService:
         try:
             while True:
                 done, _ = await asyncio.wait({outcome}, timeout=self.settings.progress_interval)
-                status = await self._report_progress(study_id)
+                # the summary waits for the design: once it resolved, the design has ended
+                status = await self._report_progress(study_id, designed=run.design_ended or bool(done))
                 if done:
                     break
                 ended = status is not None and (status.summarised or status.status in TERMINAL_STORE)
@@ -569,8 +573,14 @@ class StudyService:
                                                             "submitted")
                 await self._recover(self._current(record))
 
-    async def _report_progress(self, study_id: str):
-        """Feed the store's progress to the machine; return the store's status (None if unreadable)."""
+    async def _report_progress(self, study_id: str, designed: bool):
+        """Feed the store's progress to the machine; return the store's status (None if unreadable).
+
+        ``designed``: the run's design task has ended (:attr:`workers.graph.StudyRun.design_ended`).
+        Until then its start is not fed (no ``running`` is persisted) and no stage is recorded: the
+        design task writes the root attributes itself, and its last write (the re-consolidation)
+        would put back what it read before ours, so the store would keep ``queued`` while the
+        registry says ``running``."""
         try:
             status = await asyncio.to_thread(runner.study_status, self.store_dir, study_id)
         except Exception:  # noqa: BLE001 - progress is best effort; the outcome is not
@@ -578,9 +588,11 @@ class StudyService:
             return None
         state = self._states.get(study_id)
         total = status.total or (state.total if state else 0)
-        started = status.started_at if status.design_complete else None
+        started = status.started_at if status.design_complete and designed else None
         await self._apply(study_id, Progressed(status.done, total, started))
         await self._set_stage(study_id, *describe_stage(status))
+        if not designed:
+            return status
         try:  # the stage and its message in the root attributes, for every reader of the store
             await asyncio.to_thread(runner.record_stage, self.store_dir, study_id, status)
         except Exception:  # noqa: BLE001 - best effort, like the progress itself

@@ -519,6 +519,19 @@ class StudyRun:
         return self.stages.get("simulate", []) + self.stages.get("simulate-mcs", [])
 
     @property
+    def design_ended(self) -> bool:
+        """Whether this submission's ``design`` task has ended (True for a run without one).
+
+        Until then the design task writes the study's root attributes, and its last write (the
+        re-consolidation of :func:`workers.store.update_attrs`) puts back the attributes it read
+        before: a driver's write in between (the status ``running``, a stage) would be lost. So a
+        driver that watches the store writes them only once this is True (the REST service's
+        watcher, a sweep's value; the CLI's :func:`workers.runner.wait` waits for the design's
+        result).
+        """
+        return all(future.done() for future in self.stages.get("design", []))
+
+    @property
     def cancel_event(self) -> str:
         return cancel_event_name(self.study_id, self.run_token)
 
@@ -548,8 +561,8 @@ def plan_study(path: Path, run_token: str, *, skip_done: bool = True) -> tuple[S
     attrs = store.read_attrs(path)
     spec = validate_spec(json.loads(attrs["spec"]), stored=True)
     ctx = StudyContext(str(path), attrs["study_id"], spec.canonical_json(), spec.spec_hash(), run_token)
-    design_key = f"design-{run_token}"
-    tasks = [TaskSpec("design", design_key, design_task, (ctx,))]
+    design = design_key(run_token)
+    tasks = [TaskSpec("design", design, design_task, (ctx,))]
     designed = bool(attrs.get("design_complete"))
     simulated: list[Any] = []
     for group, stage in (("points", "simulate"), ("mcs_points", "simulate-mcs")):
@@ -557,7 +570,7 @@ def plan_study(path: Path, run_token: str, *, skip_done: bool = True) -> tuple[S
         if n == 0:
             continue
         if group == "points" and refinement.refining(spec):
-            rounds = _refinement_tasks(ctx, path, designed and skip_done, design_key)
+            rounds = _refinement_tasks(ctx, path, designed and skip_done, design)
             tasks += rounds
             simulated += [t.key for t in rounds]
             continue
@@ -567,17 +580,17 @@ def plan_study(path: Path, run_token: str, *, skip_done: bool = True) -> tuple[S
             batches = [(a, b) for a, b in batches if np.any(status[a:b] == store.STATUS_PENDING)]
         for a, b in batches:
             key = (f"{stage}-{run_token}", a)
-            tasks.append(TaskSpec(stage, key, simulate_task, (ctx, group, a, b), (design_key,),
+            tasks.append(TaskSpec(stage, key, simulate_task, (ctx, group, a, b), (design,),
                                   {"skip_done": skip_done}))
             simulated.append(key)
-    stages = analysis.plan(ctx, spec, path, design_key, simulated, skip_done=skip_done)
+    stages = analysis.plan(ctx, spec, path, design, simulated, skip_done=skip_done)
     tasks += stages
-    last = [t.key for t in stages] or simulated or [design_key]
-    tasks.append(TaskSpec("summary", summary_key(run_token), summary_task, (ctx,), (design_key, *last)))
+    last = [t.key for t in stages] or simulated or [design]
+    tasks.append(TaskSpec("summary", summary_key(run_token), summary_task, (ctx,), (design, *last)))
     return ctx, tasks
 
 
-def _refinement_tasks(ctx: StudyContext, path: Path, resuming: bool, design_key: str) -> list[TaskSpec]:
+def _refinement_tasks(ctx: StudyContext, path: Path, resuming: bool, design: str) -> list[TaskSpec]:
     """A refining study's rounds: round r's simulate tasks after round r − 1's ``refine`` task, its ``refine``
     task after them. Resuming, the rounds already decided and the chunks already simulated are left out."""
     spec, token = ctx.spec, ctx.run_token
@@ -587,7 +600,7 @@ def _refinement_tasks(ctx: StudyContext, path: Path, resuming: bool, design_key:
         return []
     first = 1 if state is None else int(state["round"])   # rounds 0 and 1 run at once (workers/refinement.py)
     tasks: list[TaskSpec] = []
-    before: tuple = (design_key,)     # what a round's simulate tasks wait for: the previous round's decision
+    before: tuple = (design,)     # what a round's simulate tasks wait for: the previous round's decision
     simulated: list = []              # every simulate task so far: a round's decision waits for them all
     for r, batches in enumerate(refinement.round_batches(spec)):
         if r < first and r != 0:
@@ -604,6 +617,11 @@ def _refinement_tasks(ctx: StudyContext, path: Path, resuming: bool, design_key:
             tasks.append(TaskSpec("refine", key, refinement.round_task, (ctx, r), (*before, *simulated)))
             before = (key,)
     return tasks
+
+
+def design_key(run_token: str) -> str:
+    """Dask key of the ``design`` task of the submission ``run_token``."""
+    return f"design-{run_token}"
 
 
 def summary_key(run_token: str) -> str:

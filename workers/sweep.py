@@ -315,8 +315,7 @@ async def run_async(client, store_dir: str | Path, study_id: str, handle: AsyncS
             while True:
                 finished, _ = await asyncio.wait({final}, timeout=interval)
                 # the design task writes the root attributes until it ends: the driver writes them only after
-                designed = all(future.done() for future in run.stages.get("design", []))
-                status = await asyncio.to_thread(_follow_child, driver, where, child, designed)
+                status = await asyncio.to_thread(_follow_child, driver, where, child, run.design_ended)
                 points[k] = _points(status, totals[k])
                 if started_at is None and status.design_complete and status.started_at:
                     started_at = status.started_at
@@ -353,9 +352,9 @@ async def _result(future):
 
 
 def _follow_child(driver: runner.Driver, where: Path, child: str, designed: bool) -> runner.StudyStatus:
-    """The running child's status; once its design task has ended (``designed``: it writes the root
-    attributes until then, and a write of ours in between would be lost), its progress fed to its
-    driver and its stage recorded (as the REST service's watcher does for an ordinary study)."""
+    """The running child's status; once its design task has ended (``designed``:
+    :attr:`graph.StudyRun.design_ended`), its progress fed to its driver and its stage recorded (as
+    the REST service's watcher does for an ordinary study)."""
     status = runner.study_status(where, child)
     if designed and status.design_complete:
         driver.catch_up()
