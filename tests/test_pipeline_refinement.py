@@ -19,9 +19,13 @@ TARGET = {"std": 0.1, "pdf_l1": 0.7}
 DESIGN = {"method": "grid", "n": 3, "max_points": 81, "target_error": TARGET}
 
 
-def _refining(small_study, small_rail):
+#: The refining study's response as requested: x = 10 m selects the pad at ``small_rail``'s x.
+REQUESTED = "displacement:rail.z@x=10"
+
+
+def _refining(small_study):
     return small_study(analysis="pdem", random_parameters=PAD, design=DESIGN, pdem={"density": "kernel"},
-                       responses=[f"displacement:{small_rail}"], points_per_task=3)
+                       responses=[REQUESTED], points_per_task=3)
 
 
 @pytest.fixture
@@ -81,7 +85,7 @@ def _core_refinement(path, spec, response):
 
 def test_rounds_stop_at_the_target_store_the_core_estimate_and_resume_without_resimulating(
         small_study, small_rail, tmp_path, counted, capsys):
-    data = _refining(small_study, small_rail)
+    data = _refining(small_study)
     spec = validate_spec(data)
     assert spec.design.round_sizes() == [3, 9, 27, 81] and spec.n_points == 81
     study_id = runner.create_study(data, tmp_path)
@@ -112,7 +116,7 @@ def test_rounds_stop_at_the_target_store_the_core_estimate_and_resume_without_re
     assert runner.study_status(tmp_path, study_id).total == n_final
 
     # the same rounds, decisions and estimates as the core's driver on the same histories
-    response = f"displacement:{small_rail}"
+    response = REQUESTED
     core, layout = _core_refinement(path, spec, response)
     assert core.n_points == n_final and [r["n"] for r in core.rounds] == [r["n_points"] for r in rounds]
     for ours, theirs in zip(rounds[1:], core.rounds[1:], strict=True):
@@ -136,6 +140,11 @@ def test_rounds_stop_at_the_target_store_the_core_estimate_and_resume_without_re
     k = len(rounds) - 1
     assert group.std_estimate.values[k, 0] == pytest.approx(rounds[k]["std_estimate"])
     assert np.isnan(group.std_estimate.values[k + 1:]).all()
+    # labelled as every per-response group: the requested name, the pad it selected and its x (store format 2)
+    plain = xr.open_zarr(path, group="refinement").sel(response=REQUESTED)
+    assert str(plain.snapped_response.values) == f"displacement:{small_rail}" != REQUESTED
+    assert float(plain.x) == float(small_rail.split("=")[1]) != 10.0
+    assert float(plain.std_estimate[k]) == pytest.approx(rounds[k]["std_estimate"])
 
     # shown: the REST/CLI summary (the stored one), `tbtss show`'s table, the plots
     from service import plots

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from workers import runner, store, sweep
+from workers import graph, runner, store, sweep
 from workers.study_spec import SpecError, validate_spec
 
 LIMITS = {"acceleration:car1.body.z": 0.1405}
@@ -43,6 +43,9 @@ def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsy
     assert [e["status"] for e in entries] == ["completed", "queued"]
     assert runner.study_status(tmp_path, study_id).status == "cancelled"
     first_finished = runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at
+    # gathered at the cancel: the value that never ran has selected no pad yet
+    rail = xr.open_zarr(path, group="sweep").sel(response="displacement:rail.z@x=10")
+    assert str(rail.snapped_response.values[1]) == "" and np.isnan(rail.x.values[1]) and rail.x.values[0] > 0
 
     # resume: the completed value is skipped (its finish time unchanged), the other runs
     summary = sweep.run(tmp_path, study_id)
@@ -68,6 +71,15 @@ def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsy
         limits = xr.open_zarr(child_path, group="limits", consolidated=False).load()
         expected = float(limits.exceedance_probability.sel(limit="acceleration:car1.body.z"))
         assert float(group.exceedance_probability.sel(sweep=speed, limit="acceleration:car1.body.z")) == expected
+    # each value's pad and its x beside the requested names, on a plain open (store format 2)
+    plain = xr.open_zarr(path, group="sweep")
+    assert plain.snapped_response.dims == plain.x.dims == ("sweep", "response")
+    rail = plain.sel(response="displacement:rail.z@x=10")
+    pad = _pad_x(10.0, validate_spec(data).track.sleeper_spacing)
+    _check_pads(rail, [pad, pad])
+    body = plain.sel(response="acceleration:car1.body.z")
+    assert [str(v) for v in body.snapped_response.values] == ["acceleration:car1.body.z"] * 2
+    assert np.isnan(body.x.values).all()
     # the body's acceleration grows with the speed over the same irregularity
     peaks = np.abs(group.peak_mean.sel(response="acceleration:car1.body.z").values)
     assert peaks[1] > peaks[0], peaks
@@ -86,6 +98,38 @@ def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsy
     assert "sweep of speed_kmh [km/h]" in printed and printed.count("completed") == 2, printed
     peak = summary["sweep"]["children"][1]["peaks"]["acceleration:car1.body.z"]["peak_mean"]
     assert f"{peak:.4g}" in printed
+
+
+def _pad_x(x: float, spacing: float) -> float:
+    """The pad nearest to ``x`` (m from the zone start): pads lie at the block centres, (i + 1/2) spacing."""
+    return (round(x / spacing - 0.5) + 0.5) * spacing
+
+
+def _check_pads(rail: xr.Dataset, pads: list[float]) -> None:
+    """The rail response's snapped name of each value names the expected pad (3 decimals), and ``x`` is it."""
+    names = [str(v) for v in rail.snapped_response.values]
+    assert all(name.startswith("displacement:rail.z@x=") for name in names), names
+    shown = np.array([float(name.split("=")[1]) for name in names])
+    np.testing.assert_allclose(shown, pads, rtol=0, atol=5.001e-4)     # the name's x is rounded to 3 decimals
+    np.testing.assert_array_equal(rail.x.values, shown)
+
+
+def test_a_sweep_of_the_sleeper_spacing_names_each_values_own_pad(small_study, tmp_path):
+    """The sweep group's snapped names and x are per value: a sweep of the track's geometry selects
+    another pad for the same requested x. Only the values' designs run (they resolve the names)."""
+    spacings = [0.6, 0.65]
+    data = small_study(sweep={"track.sleeper_spacing": spacings})
+    study_id = runner.create_study(data, tmp_path)
+    path = store.study_path(tmp_path, study_id)
+    for child in sweep.create_children(tmp_path, study_id):
+        ctx, _ = graph.plan_study(store.existing_study_path(sweep.children_dir(path), child), "t0")
+        graph.design_task(ctx)
+    sweep.gather(tmp_path, study_id)
+    rail = xr.open_zarr(path, group="sweep").sel(response="displacement:rail.z@x=10")
+    pads = [_pad_x(10.0, s) for s in spacings]
+    assert pads[0] != pads[1]
+    _check_pads(rail, pads)
+    assert np.isnan(rail.peak_mean.values).all()          # nothing was simulated
 
 
 class _Service:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from workers import store
+from workers import labels, store
 from workers.context import Layout, StopCheck, StudyContext, layout_for
 from workers.study_spec import StudySpec
 
@@ -84,7 +84,7 @@ def write_template(path: Path, layout: Layout) -> None:
                                                      "round-to-round L1 distance (NaN: round 0, or not run)"}),
     }
     coords = {"round": ("round", np.arange(rounds), {"units": "1", "long_name": "refinement round"}),
-              "response": ("response", np.array(layout.responses, dtype=object), {"long_name": "response VARIABLE:DOF"})}
+              **labels.name_coordinates("response", layout.responses, layout.snapped_responses)}
     dataset = xr.Dataset(data, coords=coords)
     target = spec.design.target_error
     dataset.attrs.update({"long_name": "adaptive refinement: the rounds and their error estimates",

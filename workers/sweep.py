@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from workers import graph, lifecycle, runner, store
+from workers import graph, labels, lifecycle, runner, store
 from workers.location import store_location
 from workers.study_spec import StudySpec, response_units, sweep_field_units, validate_spec
 
@@ -458,6 +458,7 @@ def gather(store_dir: str | Path, study_id: str) -> dict[str, Any]:
         "response": ("response", np.array(responses, dtype=object), {"units": "1", "long_name": "response as requested"}),
         "response_units": ("response", np.array(response_units_list, dtype=object),
                            {"units": "1", "long_name": "unit of the response"}),
+        **_snapped_coordinates(children_dir(path), entries, responses),
     }
     if limit_names:
         data["exceedance_probability"] = (("sweep", "limit"), limits[..., 0], {
@@ -487,6 +488,23 @@ def gather(store_dir: str | Path, study_id: str) -> dict[str, Any]:
                                             "standard_error": number(limits[e["k"], j, 1])}
                                      for j, name in enumerate(limit_names)}}
                          for e in entries]}
+
+
+def _snapped_coordinates(children_store: Path, entries: list[dict[str, Any]], responses: list[str]) -> dict[str, tuple]:
+    """``snapped_response`` and ``x`` along (``sweep``, ``response``): the pad or mid-bay each value's
+    model selected for each requested response and its x [m] (:func:`labels.name_coordinates` of each
+    value's names; a sweep of the track's geometry, e.g. ``track.sleeper_spacing``, selects other
+    pads per value). A value whose design has not run has ``""`` and NaN."""
+    snapped = np.full((len(entries), len(responses)), "", dtype=object)
+    x = np.full((len(entries), len(responses)), np.nan)
+    attrs = labels.name_coordinates("response", [], [])      # the coordinates' attributes (the same for any names)
+    for k, entry in enumerate(entries):
+        names = runner.response_names(children_store, entry["id"]) if "complete" in entry else {}
+        if all(r in names for r in responses):
+            coords = labels.name_coordinates("response", responses, [names[r] for r in responses])
+            snapped[k], x[k] = coords["snapped_response"][1], coords["x"][1]
+    dims = ("sweep", "response")
+    return {"snapped_response": (dims, snapped, attrs["snapped_response"][2]), "x": (dims, x, attrs["x"][2])}
 
 
 def _sweep_coordinate(values: list) -> np.ndarray:
