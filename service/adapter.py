@@ -47,7 +47,7 @@ from service.registry import Registry, StoreUnavailable, StudyRecord, store_fail
 from service.results import inside_store, symlinks_in
 from service.settings import Settings
 from service.store_health import StoreHealth
-from workers import graph, runner, store
+from workers import graph, runner, store, sweep
 from workers.location import remove_tree
 from workers.study_spec import SpecError, StudySpec, validate_spec
 
@@ -260,12 +260,21 @@ class StudyService:
             except Exception:  # noqa: BLE001 - a damaged folder is not listed, the others are
                 log.warning("study folder %s is unreadable; not listed", study_id, exc_info=True)
                 continue
-            finished = status.complete or (status.status == "cancelled" and status.finished_at)
+            done, total, started_at = status.done, status.total, status.started_at
+            if sweep.is_sweep(self.store_dir, study_id):
+                # a sweep's own root runs no design: it has ended once its driver recorded the end, its
+                # points are its values' (each value's status is read from its child, as for any sweep)
+                finished = status.status in TERMINAL_STORE and bool(status.finished_at)
+                if finished:
+                    done, total, first_start = sweep.stored_progress(self.store_dir, study_id)
+                    started_at = started_at or first_start
+            else:
+                finished = status.complete or (status.status == "cancelled" and status.finished_at)
             if not finished:
                 continue  # possibly running elsewhere (tbtss run); listed once it has finished and the API restarts
             self.registry.insert(StudyRecord(
-                study_id, status.name, status.analysis, Status(status.status), False, status.done, status.total,
-                status.created_at, status.started_at, status.finished_at, status.error, origin="store"))
+                study_id, status.name, status.analysis, Status(status.status), False, done, total,
+                status.created_at, started_at, status.finished_at, status.error, origin="store"))
 
     async def _recover(self, record: StudyRecord) -> None:
         outcome, error, at, alive, status = None, None, store.utc_now(), False, None
@@ -377,8 +386,6 @@ class StudyService:
     async def _submit(self, study_id: str) -> None:
         from distributed import fire_and_forget
 
-        from workers import sweep
-
         try:
             if await asyncio.to_thread(sweep.is_sweep, self.store_dir, study_id):
                 await self._run_sweep(study_id)
@@ -399,8 +406,6 @@ class StudyService:
     async def _run_sweep(self, study_id: str) -> None:
         """Run (or resume) a sweep's values one after another on this process's client
         (:func:`workers.sweep.run_async`), its progress and outcome fed to the sweep's machine."""
-        from workers import sweep
-
         handle = sweep.AsyncSweepRun(self.client, self.store_dir, study_id)
         try:
             await asyncio.to_thread(sweep.clear_cancel, self.store_dir, study_id)

@@ -375,6 +375,26 @@ def _child_stage(status: runner.StudyStatus) -> tuple[str, str]:
     return "summary", "writing its summary"
 
 
+def stored_progress(store_dir: str | Path, study_id: str) -> tuple[int, int, str | None]:
+    """(points simulated over every value, their total, when the first value's design started), read
+    from the children's stores as :func:`run_async` counts them (a value's planned points until its
+    design has run): the progress of a sweep the REST service did not run (its registry import)."""
+    path = store.existing_study_path(store_dir, study_id)
+    done = total = 0
+    started_at = None
+    for k, planned in enumerate(_value_totals(runner.read_spec(store_dir, study_id))):
+        try:
+            status = runner.study_status(children_dir(path), child_id(study_id, k))
+        except store.StudyNotFound:
+            total += planned
+            continue
+        value_done, value_total = _points(status, planned)
+        done, total = done + value_done, total + value_total
+        if started_at is None and status.design_complete and status.started_at:
+            started_at = status.started_at
+    return done, total, started_at
+
+
 def value_statuses(store_dir: str | Path, study_id: str, spec: StudySpec | None = None) -> dict[str, Any]:
     """A sweep's progress per value read from the children's root attributes only (cheap: for every
     answer of ``GET /studies/{id}``): ``field``, ``units``, ``n``, ``completed``, ``running`` (the
