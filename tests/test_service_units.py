@@ -311,3 +311,33 @@ def test_the_loop_watch_reports_callbacks_that_hold_the_loop(caplog):
     cpu = [float(m.split("(")[1].split(" s of CPU")[0]) for m in held]
     assert cpu[0] >= 0.15 and cpu[1] < 0.05
     assert all("a step of task" in m and m.endswith(".scenario)") for m in held), held   # its coroutine, by name
+
+
+# --------------------------------------------------------------------------- the study pages
+def test_the_study_pages_are_one_frame_around_each_pages_content():
+    from pathlib import Path
+
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+
+    http = TestClient(create_app(), base_url="http://127.0.0.1")     # no lifespan: the pages need no service
+    script = (Path(__file__).resolve().parent.parent / "service" / "static" / "ui.js").read_text()
+    looked_up = set(re.findall(r'getElementById\("([^"]+)"\)', script)) | {"studies"}   # "#studies tbody"
+    found = set()
+    for url, name, title in (("/ui", "studies", "tbtss studies"),
+                             ("/ui/studies/small-20260101-000000-abcdef", "study", "tbtss study")):
+        answer = http.get(url)
+        assert answer.status_code == 200 and answer.headers["cache-control"] == "no-cache", answer.text
+        html = answer.text
+        assert html.startswith("<!doctype html>\n") and html.endswith("</html>\n") and "$" not in html
+        assert f"<title>{title}</title>" in html and f'<body data-page="{name}">' in html
+        # the frame's parts once each, the page's own content between the notice and the script
+        for part in ('<link rel="stylesheet" href="/static/ui.css">', '<form id="token-form" hidden>',
+                     '<p id="notice" role="status"></p>', '<script src="/static/ui.js"></script>'):
+            assert html.count(part) == 1, part
+        own = html.split('<p id="notice" role="status"></p>\n')[1].split('\n<script src=')[0]
+        assert own and own.lstrip().startswith("<") and "<body" not in own and "<head" not in own
+        found |= set(re.findall(r'id="([^"]+)"', html))
+    assert looked_up <= found, looked_up - found       # every element the script looks up is on a page
+    assert http.get("/docs").text.count("<html") == 1  # the documentation pages are served whole

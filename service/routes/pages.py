@@ -8,8 +8,10 @@ one: the page asks for it once and keeps it in the browser's session storage).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from string import Template
 
 from fastapi import APIRouter, FastAPI
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -32,8 +34,35 @@ def _text(name: str) -> str:
     return (STATIC / name).read_text(encoding="utf-8")
 
 
+@dataclass(frozen=True)
+class Page:
+    """A study page: its title and the top line's heading and links; its own content is
+    ``static/<name>.html``, set in the one frame of every page, ``static/page.html`` (head, the
+    token form, the notice, the script)."""
+
+    title: str
+    heading: str
+    nav: str
+
+
+PAGES = {
+    "studies": Page("tbtss studies", "studies", '<a href="/docs">API</a> · <a href="/redoc">reference</a>'),
+    "study": Page("tbtss study", '<span id="study-name">study</span>',
+                  '<a href="/ui">all studies</a> · <a href="/docs">API</a>'),
+}
+
+
+@cache
+def render(name: str) -> str:
+    """The HTML of the page ``name`` (a key of :data:`PAGES`)."""
+    page = PAGES[name]
+    return Template(_text("page.html")).substitute(title=page.title, page=name, heading=page.heading, nav=page.nav,
+                                                   content=_text(f"{name}.html").rstrip("\n"))
+
+
 def page(name: str) -> HTMLResponse:
-    return HTMLResponse(_text(name), headers={"Cache-Control": "no-cache"})
+    """A study page (a key of :data:`PAGES`) set in its frame, or a whole static page (``docs.html``)."""
+    return HTMLResponse(render(name) if name in PAGES else _text(name), headers={"Cache-Control": "no-cache"})
 
 
 #: The one remote URL in ReDoc's bundle (its attribution logo), served from here instead.
@@ -62,9 +91,9 @@ async def home() -> RedirectResponse:
 
 @router.get("/ui")
 async def studies_page() -> HTMLResponse:
-    return page("studies.html")
+    return page("studies")
 
 
 @router.get("/ui/studies/{study_id}")
 async def study_page(study_id: str) -> HTMLResponse:
-    return page("study.html")
+    return page("study")
