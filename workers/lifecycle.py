@@ -180,46 +180,42 @@ class Persist(Instruction):
 
 
 @dataclass(frozen=True)
-class Submit(Instruction):
-    """Submit the study's graph: only its pending points and unfinished stages (``resume``) or all."""
+class StudyInstruction(Instruction):
+    """An instruction about one study (the kinds below differ in what is done, not in what they carry)."""
 
     study_id: str
+
+
+@dataclass(frozen=True)
+class Submit(StudyInstruction):
+    """Submit the study's graph: only its pending points and unfinished stages (``resume``) or all."""
+
     resume: bool = False
 
 
 @dataclass(frozen=True)
-class Attach(Instruction):
+class Attach(StudyInstruction):
     """Follow the graph of the study's last submission, still on the cluster (reports Submitted)."""
 
-    study_id: str
-
 
 @dataclass(frozen=True)
-class SignalCancel(Instruction):
+class SignalCancel(StudyInstruction):
     """Set the cancellation Event of the study's submission."""
 
-    study_id: str
-
 
 @dataclass(frozen=True)
-class Release(Instruction):
+class Release(StudyInstruction):
     """Forget the study's futures and stop watching it."""
 
-    study_id: str
-
 
 @dataclass(frozen=True)
-class DeleteData(Instruction):
+class DeleteData(StudyInstruction):
     """Remove the study's folder from the store."""
 
-    study_id: str
-
 
 @dataclass(frozen=True)
-class DeleteRecord(Instruction):
+class DeleteRecord(StudyInstruction):
     """Remove the study's registry row."""
-
-    study_id: str
 
 
 class InvalidTransition(ValueError):
