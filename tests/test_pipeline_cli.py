@@ -283,17 +283,15 @@ def test_a_lost_scheduler_ends_tbtss_run_with_a_message_and_the_resume_command(t
     """Issue 17: the scheduler dies mid-study; ``tbtss run --scheduler`` prints no traceback but what
     happened and how to finish the study. The one worker is held, so the study is mid-way for sure."""
     import signal
-    import socket
 
     from distributed import Client, Event
 
+    from tests.test_pipeline_topology import free_port
     from workers import runner
     from workers.cluster import worker_environment
 
     dask = str(Path(sys.executable).parent / "dask")
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = dict(os.environ, **worker_environment(), PYTHONPATH=str(ROOT))
     scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),

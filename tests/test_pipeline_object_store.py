@@ -23,17 +23,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.test_pipeline_topology import free_port
 from workers import location, runner, store
 
 ROOT = Path(__file__).resolve().parent.parent
 BUCKET = "tbtss-test"
 PAD = {"k_pc": {"distribution": "normal", "mean": 7.9e7, "std": 8.5e6}}
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ import json
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -25,7 +24,7 @@ import psutil
 import pytest
 import xarray as xr
 
-from tests.test_pipeline_topology import stop_processes
+from tests.test_pipeline_topology import free_port, stop_processes
 from workers import runner
 from workers.study_spec import WHEEL_VARIABLES
 
@@ -39,12 +38,6 @@ LIMITS = {"TBTSS_MAX_POINTS": "40", "TBTSS_MAX_DURATION": "3", "TBTSS_MAX_TIME_S
 #: Event-loop callbacks of the API using more CPU than this (or 20 times it in wall time) are logged
 #: by the service's loop watch, and fail the test.
 LOOP_BUDGET = 0.1
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def environment(**extra) -> dict:

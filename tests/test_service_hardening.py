@@ -686,7 +686,8 @@ def test_the_study_pages_show_the_studies_in_a_real_browser_with_a_clean_console
 def _start_cluster(address: str, port: int, logs: Path, attempt: int) -> list[subprocess.Popen]:
     from distributed import Client
 
-    from tests.test_service_api import DASK, free_port
+    from tests.test_pipeline_topology import free_port
+    from tests.test_service_api import DASK
 
     env = environment()
     processes = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
@@ -712,7 +713,7 @@ def _kill(processes: list[subprocess.Popen]) -> None:
 
 def test_after_a_scheduler_death_the_api_says_interrupted_and_resumes_its_study_when_one_returns(tmp_path,
                                                                                                   small_study_module):
-    from tests.test_service_api import free_port
+    from tests.test_pipeline_topology import free_port
 
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
