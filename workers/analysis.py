@@ -113,13 +113,14 @@ def plan(ctx: StudyContext, spec: StudySpec, path: Path, design_key: str, simula
     return tasks
 
 
-def _gate(ctx: StudyContext, path: Path, groups: tuple[str, ...]) -> str | None:
-    """Why an analysis task must not run (cancelled, points pending, too many failed), or None."""
+def _gate(ctx: StudyContext, path: Path, groups: tuple[str, ...], n: int | None = None) -> str | None:
+    """Why an analysis task must not run (cancelled, points pending, too many failed), or None;
+    ``n``: only the first ``n`` points of each group count (a refinement round's)."""
     if StopCheck(ctx.study_id, ctx.run_token)():
         return "cancelled"
     failed = 0
     for group in groups:
-        status = store.point_status(path, group)
+        status = store.point_status(path, group)[:n]
         if (status == store.STATUS_PENDING).any():
             return "points pending"
         failed += int((status == store.STATUS_FAILED).sum())

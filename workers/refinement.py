@@ -32,7 +32,7 @@ import numpy as np
 import xarray as xr
 
 from workers import labels, store
-from workers.context import Layout, StopCheck, StudyContext, layout_for
+from workers.context import Layout, StudyContext, layout_for
 from workers.study_spec import StudySpec
 
 GROUP = "refinement"
@@ -146,13 +146,10 @@ def round_task(ctx: StudyContext, index: int, *_after: Any, skip_done: bool = Tr
                                   f"{' (stopped)' if state['stopped'] else ''}"}
     sizes = sizes_of(spec)
     n, n_previous = sizes[index], sizes[index - 1]
-    if StopCheck(ctx.study_id, ctx.run_token)():
-        return {**out, "skipped": "cancelled"}
+    reason = analysis._gate(ctx, path, ("points",), n)    # the analysis tasks' gate, on the round's points
+    if reason:
+        return {**out, "skipped": reason}
     status = store.point_status(path, "points")
-    if (status[:n] == store.STATUS_PENDING).any():
-        return {**out, "skipped": "points pending"}
-    if int((status[:n] == store.STATUS_FAILED).sum()) > spec.max_failed_points:
-        return {**out, "skipped": "too many failed points"}
     layout = layout_for(spec)
     estimates = []
     for response in layout.responses:
