@@ -4,6 +4,7 @@ body's bounce the report quotes (against the closed form of a two-stage suspensi
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -84,3 +85,12 @@ def test_the_json_sections_are_rewritten_in_place_and_the_rest_is_kept(tmp_path)
     assert "keep this" in text and "and this" in text and "old text" not in text and "## 8. stale" not in text
     assert text.count("## 8. ") == 1 and "## 8. The car body acceleration" in text      # docs/figures/paper's JSON
     assert report.main(["--json-sections-only", "--out", str(out)]) == 0 and out.read_text(encoding="utf-8") == text
+
+
+def test_the_report_and_its_figures_default_to_the_repositorys_docs():
+    from scripts.paper import car_body_runs, model_comparison, report
+
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    assert report.DEFAULT_OUT == docs / "paper-reproduction.md" and report.DEFAULT_OUT.exists()
+    assert report.DEFAULT_FIGURES == car_body_runs.DEFAULT_OUT.parent == model_comparison.DEFAULT_OUT.parent \
+        == docs / "figures" / "paper"

@@ -34,6 +34,7 @@ from scripts.paper.analyses import (
     sensitivity_figures,
     sensitivity_findings,
 )
+from scripts.paper.markdown import integrator_text
 from scripts.paper.studies import EXAMPLES, Study, find_study
 
 REPO = Path(__file__).resolve().parent.parent.parent
@@ -127,7 +128,7 @@ def model_figures(study: Study, levels: list[int] | None = None) -> dict[str, An
         "train": study.spec.train.formation,
         "cars": len(study.spec.train.car_list()),
         "speed_kmh": study.spec.speed_kmh,
-        "integrator": study.spec.solver.scheme,
+        "integrator": integrator_text(study.spec.solver),
         "irregularity_seed": study.spec.irregularity.seed,
         "factors": sens["factors"],
         "values": np.asarray(sens["values"]).tolist(),
@@ -149,7 +150,9 @@ def sensitivity_by_model(vertical: Study, three_d: Study) -> dict[str, Any]:
     if vertical.spec.sensitivity_settings().factors != three_d.spec.sensitivity_settings().factors:
         raise ValueError("the two sensitivity studies vary different factors")
     levels = common_levels(three_d.array("sensitivity", "value"), vertical.array("sensitivity", "value"))
-    return {"models": {"vertical": model_figures(vertical, levels), "3d": model_figures(three_d)}}
+    # the levels by the vertical study's names (S1, S7, S13 of 13)
+    return {"levels": [f"S{k + 1}" for k in levels],
+            "models": {"vertical": model_figures(vertical, levels), "3d": model_figures(three_d)}}
 
 
 def by_model(store_dir: Path) -> dict[str, Any]:

@@ -23,6 +23,15 @@ def _ranking(delta: np.ndarray, factors: list[str]) -> str:
     return " > ".join(factors[i] for i in np.argsort(-spread))
 
 
+def _model_verdict(paper: float, three_d: float, vertical: float) -> str:
+    """Whether the 3D model explains the vertical model's gap to the paper (the report's rule)."""
+    if Row("3.3", "", paper, vertical, "").moves_to_paper({"3d": three_d}):
+        return "explains the vertical model's gap"
+    if (three_d - vertical) * (paper - vertical) > 0:
+        return f"toward the paper by {abs(three_d - vertical) / abs(paper - vertical):.0%} of the gap"
+    return "away from the paper"
+
+
 def model_rows(figures: dict[str, Any]) -> list[Row]:
     """The paper's sensitivity numbers (Section 3.2) with ours on the 3D model; the vertical model's as a
     reading: the model explains a gap only if the 3D model moves ours toward the paper's by the gap."""
@@ -50,26 +59,27 @@ def model_comparison_section(figures: dict[str, Any]) -> list[str]:
     the paper's findings under both models."""
     models = figures["models"]
     vertical, three_d = models["vertical"], models["3d"]
-    factors, n_levels = three_d["factors"], len(three_d["values"][0])
-    ratio = (three_d["median_seconds"] / vertical["median_seconds"]
-             if three_d.get("median_seconds") and vertical.get("median_seconds") else float("nan"))
+    factors = three_d["factors"]
+    levels = figures.get("levels") or [f"S{k + 1}" for k in range(len(three_d["values"][0]))]
+    low, reference, high = levels[0], levels[three_d["reference_level"] - 1], levels[-1]
     lines = [TITLE, "",
-             f"§3's study, run again on the 3D model (`{three_d['study_id']}`, the paper's kind of model: "
+             f"§3's study, run again on the 3D model (`{three_d['study_id']}`; the paper's model is 3D too, "
              f"{PAPER_MODEL['dof_per_car']} DOF per car, {PAPER_MODEL['contact']}) beside a fresh run of the vertical "
-             f"one (`{vertical['study_id']}`): {len(factors)} factors × {n_levels} levels, the "
+             f"one (`{vertical['study_id']}`): {len(factors)} factors at {', '.join(levels)}, the "
              f"{three_d['cars']}-car train ({three_d['train']}) at {three_d['speed_kmh']:g} km/h, irregularity seed "
-             f"{three_d['irregularity_seed']}, integrator {three_d['integrator']}, both with the same start and run-in. "
+             f"{three_d['irregularity_seed']}, {three_d['integrator']}, both with the same start and run-in. "
              "The 3D model's track responses are on the left rail's line, whose vertical irregularity is the "
              "vertical profile plus half the cross-level (the 3D model also has alignment and gauge); the vertical "
              "model's half track has the vertical profile only. So a difference below is the 3D model *and* the "
-             "lateral and cross-level irregularity it takes, which is what the paper's model has.", "",
-             f"Cost: median {three_d['median_seconds']:.1f} s per simulation in 3D against "
-             f"{vertical['median_seconds']:.1f} s in vertical ({ratio:.1f}×; wall seconds per point on the 2-worker "
-             f"local cluster, other work beside it), {three_d['simulation_hours']:.2f} and "
-             f"{vertical['simulation_hours']:.2f} simulation hours in all.", ""]
+             "lateral and cross-level irregularity it takes, which is what the paper's model has. The right rail's "
+             "line (its profile minus half the cross-level) is a second sample of the same kind.", "",
+             f"Run times: median {three_d['median_seconds']:.0f} s per simulation in 3D, {vertical['median_seconds']:.0f} s "
+             "in vertical (wall seconds per point on the 2-worker local cluster). The two ran under different loads "
+             "(the vertical study beside four developers' work, the 3D one with priority), so their ratio is not the "
+             "models' cost ratio: that is measured by `tbtss bench` (docs/performance.md).", ""]
 
-    header = ["response", "model", *[f"{f}: S1 / S{n_levels}" for f in factors], "ranking (max \\|Δ\\|)",
-              "peak at the reference"]
+    header = ["response", "model", *[f"{f}: {low} / {high}" for f in factors], "ranking (max \\|Δ\\|)",
+              f"peak at {reference}"]
     rows = []
     by_name = {"vertical": _by_vertical_name(vertical), "3d": _by_vertical_name(three_d)}
     for name, entry3 in by_name["3d"].items():
@@ -87,30 +97,30 @@ def model_comparison_section(figures: dict[str, Any]) -> list[str]:
             rows.append([f"`{requested}`", "3D", *[f"{delta[f, 0]:+.3g} / {delta[f, -1]:+.3g}"
                                                    for f in range(len(factors))],
                          _ranking(delta, factors), f"{entry['reference_peak']:.4g}"])
-    lines += [f"Δ [%] (Eq. 25) at the lowest and highest level against S{three_d['reference_level']}; the car body "
+    lines += [f"Δ [%] (Eq. 25) at the lowest and highest level against {reference}; the car body "
               "over car 1's own passage of the zone, the track over the whole run; peaks in SI units (m, m/s²):",
               ""] + markdown_table(header, rows)
 
+    right = next((entry for requested, entry in three_d["responses"].items()
+                  if requested.startswith("displacement:rail.right.z")), None)
     table = []
     for row in model_rows(figures):
         vertical_value = row.readings["vertical model"]
+        i = factors.index("k_s" if "k_s" in row.quantity else row.quantity.rsplit(", ", 1)[1])
         if row.limit:
-            verdict = row.verdict()
-            table.append([row.quantity, f"< {row.paper:g} %", f"{row.ours:.2g} %", f"{vertical_value:.2g} %",
-                          f"3D {verdict}; vertical {'meets it' if abs(vertical_value) < row.paper else 'exceeds it'}"])
+            right_value = "–" if right is None else f"{np.nanmax(np.abs(right['delta_percent'][i])):.3g} %"
+            table.append([row.quantity, f"< {row.paper:g} %", f"{row.ours:.3g} %", right_value,
+                          f"{vertical_value:.3g} %",
+                          f"3D {row.verdict()}; vertical {'meets it' if abs(vertical_value) < row.paper else 'exceeds it'}"])
             continue
-        gap = row.paper - vertical_value
-        moved = row.ours - vertical_value
-        if Row(row.section, row.quantity, row.paper, vertical_value, row.unit).moves_to_paper({"3d": row.ours}):
-            verdict = "explains the vertical model's gap (3D reaches the paper's value)"
-        elif moved * gap > 0:
-            verdict = f"moves toward the paper by {abs(moved):.1f} of the vertical model's {abs(gap):.1f} points"
-        else:
-            verdict = f"moves away from the paper by {abs(moved):.1f} points"
-        table.append([row.quantity, f"{row.paper:+.0f} %", percent_text(row.ours, 1), percent_text(vertical_value, 1),
-                      verdict])
-    lines += ["The paper's numbers of Section 3.2 on both models (the rail displacement at the pad):", ""]
-    lines += markdown_table(["quantity", "paper", "ours, 3D", "ours, vertical", "the model"], table)
+        right_value = "–" if right is None else percent_text(right["delta_percent"][i][0 if "S1 " in row.quantity
+                                                                                        else -1], 1)
+        table.append([row.quantity, f"{row.paper:+.0f} %", percent_text(row.ours, 1), right_value,
+                      percent_text(vertical_value, 1), "3D " + _model_verdict(row.paper, row.ours, vertical_value)])
+    lines += ["The paper's numbers of Section 3.2 on both models (the rail displacement at the pad; the verdict "
+              "compares the left line, the vertical model's counterpart):", ""]
+    lines += markdown_table(["quantity", "paper", "ours, 3D, left rail", "ours, 3D, right rail", "ours, vertical",
+                             "the model"], table)
 
     findings3 = {f[0]: f for f in three_d["findings"]}
     findings_v = {f[0]: f for f in vertical["findings"]}
@@ -128,15 +138,6 @@ _CASE_QUANTITIES = (("magnitude", "\\|mean\\|", False), ("outer", "\\|outer boun
                     ("inner", "\\|inner bound\\|", False), ("spread", "upper − lower", False),
                     ("up_percent", "outer bound beyond \\|mean\\| [% of \\|mean\\|]", True),
                     ("down_percent", "inner bound short of \\|mean\\| [% of \\|mean\\|]", True))
-
-
-def _model_verdict(paper: float, three_d: float, vertical: float) -> str:
-    """Whether the 3D model explains the vertical model's gap to the paper (the report's rule)."""
-    if Row("3.3", "", paper, vertical, "").moves_to_paper({"3d": three_d}):
-        return "explains the vertical model's gap"
-    if (three_d - vertical) * (paper - vertical) > 0:
-        return f"toward the paper by {abs(three_d - vertical) / abs(paper - vertical):.0%} of the gap"
-    return "away from the paper"
 
 
 def case_by_model_section(figures: dict[str, Any]) -> list[str]:

@@ -24,7 +24,7 @@ from scripts.paper.car_body_text import car_body_section
 from scripts.paper.case_text import CASE_QUANTITIES, alternatives_section, case_rows, case_section, seeds_section
 from scripts.paper.disagreements_text import disagreements_section
 from scripts.paper.figures import MM, display_label, display_scale, figure_irregularity
-from scripts.paper.markdown import markdown_table, percent_text
+from scripts.paper.markdown import integrator_text, markdown_table, percent_text
 from scripts.paper.model_comparison import DEFAULT_OUT as MODEL_COMPARISON
 from scripts.paper.model_comparison import by_model
 from scripts.paper.model_comparison_text import case_by_model_section, model_comparison_section
@@ -43,7 +43,7 @@ from scripts.paper.studies import EXAMPLES, Stores, Study, run_missing
 from scripts.paper.verdicts import Row
 from scripts.paper.verification_text import verification_rows, verification_section
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parent.parent.parent
 
 
 DEFAULT_OUT = REPO / "docs" / "paper-reproduction.md"
@@ -239,15 +239,6 @@ MODEL_DESCRIPTIONS = {
     "3d": "the 3D model of `docs/model.md` §12–13 (two rails in vertical and lateral bending and torsion, sleepers, "
           "ballast and subgrade blocks; Hertz normal and Kalker creep contact)",
 }
-
-
-def integrator_text(solver) -> str:
-    """The integration scheme of a solver spec, with its parameters."""
-    if solver.scheme == "hht":
-        return f"HHT-α (α = {solver.hht_alpha:g})"
-    if solver.scheme == "generalised-alpha":
-        return f"generalised-α (ρ∞ = {solver.rho_infinity:g})"
-    return f"Newmark-β (β = {solver.newmark_beta:g}, γ = {solver.newmark_gamma:g})"
 
 
 def dof_per_car(study: Study) -> int:
