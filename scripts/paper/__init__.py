@@ -8,5 +8,7 @@ Where each number comes from:
 - ``verdicts``: ``Row``, one number of the paper beside ours, and the rule that says whether a
   difference is explained;
 - ``figures``: the service's plots as files and the report's own figures;
+- ``car_body_runs`` and ``model_comparison``: figures kept as JSON in docs/figures/paper (the car body's
+  candidate causes, run; the studies on the 3D model beside the vertical one), for §8–§10;
 - ``markdown`` and the ``*_text`` modules: the sections' text; ``report``: assembles it all.
 """
