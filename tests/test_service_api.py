@@ -577,14 +577,19 @@ def test_the_openapi_document_is_valid_and_the_service_keeps_to_it(guarded, tmp_
     """schemathesis loads and validates the document, then sends generated requests (bounded) and
     checks every answer against it: no server error, documented status codes, content types and
     bodies, auth enforced, invalid data refused. Not checked: that every schema-valid spec is accepted
-    (the spec has cross-field rules JSON Schema cannot state)."""
+    (the spec has cross-field rules JSON Schema cannot state).
+
+    The budget, deterministic (a fixed seed): every phase, every one of the 23 operations; the fuzzing
+    phase 5 cases per operation; the coverage phase every case the schema defines except repeats of one
+    request-body scenario (``tests/schemathesis_hooks.py``: POST /studies's 12 138 body cases, 96 % of
+    a 143 s run, are 3 366 distinct scenarios; about 3 840 coverage cases in all instead of 12 605)."""
     schemathesis = str(Path(sys.executable).parent / "schemathesis")
     command = [schemathesis, "run", f"{guarded.url}/openapi.json", "--checks", "all", "--exclude-checks",
                "positive_data_acceptance", "--max-examples", "5", "--workers", "1", "--seed", "2026",
                "-H", "Authorization: Bearer s3cret-token", "--no-color"]
     # the API grew this stop (downloads, resume, pages, /cluster): about twice the operations to probe
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path,
-                          env={**os.environ, "SCHEMATHESIS_HOOKS": ""})
+                          env={**os.environ, "SCHEMATHESIS_HOOKS": str(Path(__file__).parent / "schemathesis_hooks.py")})
     assert done.returncode == 0, done.stdout[-6000:]
     assert "Open API 3.1" in done.stdout
 
