@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -63,14 +64,29 @@ def test_run_refuses_an_invalid_spec_before_writing(tmp_path, small_study, small
     assert not (tmp_path / "studies").exists()
 
 
+#: The kernels :func:`test_run_quick_then_resume_it` leaves out of its copy of the session's cache: the
+#: stepping loop (``loop.integrate`` and ``loop._run``), which only a worker runs (the CLI process
+#: builds the model but does not simulate) and which loads the step's kernels it calls from the cache.
+RECOMPILED = "loop.*"
+
+
 def test_run_quick_then_resume_it(tmp_path):
-    # a fresh kernel cache: the worker must compile into it (the worker re-imports this CLI's main
-    # module, and with it numba, before the nanny's environment applies; the cache dir must hold)
+    # a kernel cache of its own, without the stepping loop's kernels: the worker must compile them
+    # into it (the worker re-imports this CLI's main module, and with it numba, before the nanny's
+    # environment applies; the cache dir must hold). The rest is copied from the session's cache
+    # (tests/conftest.py) when it has them, so that the run does not compile every kernel a second time.
     cache = tmp_path / "numba-cache"
+    session_cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    if session_cache.is_dir():
+        try:   # (numba writes "<file>.tmp.<id>" and renames it: a file may go while it is copied)
+            shutil.copytree(session_cache, cache, ignore=shutil.ignore_patterns(RECOMPILED, "*.tmp.*"))
+        except shutil.Error:
+            pass   # what was not copied is compiled
+    assert not list(cache.rglob(f"{RECOMPILED}.nbi"))
     done = tbtss("run", "quick", "--store", "studies", "--workers", "1", cwd=tmp_path,
                  TBTSS_NUMBA_CACHE_DIR=str(cache))
     assert done.returncode == 0, done.stderr
-    assert list(cache.rglob("newmark.*.nbi")), "the worker did not cache its kernels in TBTSS_NUMBA_CACHE_DIR"
+    assert list(cache.rglob(f"{RECOMPILED}.nbi")), "the worker did not cache its kernels in TBTSS_NUMBA_CACHE_DIR"
     study_id = next(line.split()[1] for line in done.stdout.splitlines() if line.startswith("study "))
     assert (tmp_path / "studies" / f"{study_id}.zarr" / "zarr.json").is_file()
     assert "displacement:rail.z@x=37.5 recorded as displacement:rail.z@x=37.515" in done.stdout
