@@ -16,8 +16,36 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import copy  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 
 import pytest  # noqa: E402
+
+#: A run of at least this many tests (the default suite is ~870) compiles the later modules' kernels
+#: ahead in a second process (``tests/compile_ahead.py``); ``TBTSS_TEST_COMPILE_AHEAD=0`` turns it off.
+COMPILE_AHEAD_MIN_TESTS = 300
+_compile_ahead: list[subprocess.Popen] = []
+
+
+def pytest_collection_finish(session):
+    if (len(session.items) < COMPILE_AHEAD_MIN_TESTS or session.config.option.collectonly
+            or os.environ.get("TBTSS_TEST_COMPILE_AHEAD") == "0"):
+        return
+    root = Path(__file__).resolve().parent.parent
+    log = Path(os.environ["NUMBA_CACHE_DIR"]) / "compile-ahead.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as out:
+        _compile_ahead.append(subprocess.Popen(
+            [sys.executable, "-m", "tests.compile_ahead"], cwd=root, stdout=out, stderr=subprocess.STDOUT,
+            env={**os.environ, "PYTHONPATH": str(root)}, preexec_fn=lambda: os.nice(10)))
+
+
+def pytest_unconfigure(config):
+    for process in _compile_ahead:
+        if process.poll() is None:
+            process.terminate()
+            process.wait(timeout=60)
+    _compile_ahead.clear()
 
 #: A short, coarse version of the verification run for the pipeline tests: 1M1T at 250 km/h over
 #: 2 × 10 m of random zone, Δt = 0.2 ms (about 0.1–0.2 s per simulation once compiled).
