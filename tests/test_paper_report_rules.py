@@ -4,6 +4,7 @@ body's bounce the report quotes (against the closed form of a two-stage suspensi
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -71,3 +72,25 @@ def test_the_car_body_bounce_is_the_two_stage_suspension_closed_form(preset):
     assert bounce["wavelengths"][0] == pytest.approx(speed / expected, rel=1e-12)
     # a car body bounce sits near 1 Hz; at 250 km/h its wavelength is tens of metres, not 69 m by rote
     assert 0.5 < expected < 1.5
+
+
+def test_the_json_sections_are_rewritten_in_place_and_the_rest_is_kept(tmp_path):
+    """§8–§10 come from JSON figures; they can be regenerated when the stores behind the rest are gone."""
+    from scripts.paper import report
+
+    out = tmp_path / "report.md"
+    out.write_text("# Report\n\nkeep this\n\n## 7. Disagreements\n\nand this\n\n## 8. stale\n\nold text\n", encoding="utf-8")
+    report.update_json_sections(out)
+    text = out.read_text(encoding="utf-8")
+    assert "keep this" in text and "and this" in text and "old text" not in text and "## 8. stale" not in text
+    assert text.count("## 8. ") == 1 and "## 8. The car body acceleration" in text      # docs/figures/paper's JSON
+    assert report.main(["--json-sections-only", "--out", str(out)]) == 0 and out.read_text(encoding="utf-8") == text
+
+
+def test_the_report_and_its_figures_default_to_the_repositorys_docs():
+    from scripts.paper import car_body_runs, model_comparison, report
+
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    assert report.DEFAULT_OUT == docs / "paper-reproduction.md" and report.DEFAULT_OUT.exists()
+    assert report.DEFAULT_FIGURES == car_body_runs.DEFAULT_OUT.parent == model_comparison.DEFAULT_OUT.parent \
+        == docs / "figures" / "paper"
