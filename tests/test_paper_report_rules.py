@@ -94,3 +94,13 @@ def test_the_report_and_its_figures_default_to_the_repositorys_docs():
     assert report.DEFAULT_OUT == docs / "paper-reproduction.md" and report.DEFAULT_OUT.exists()
     assert report.DEFAULT_FIGURES == car_body_runs.DEFAULT_OUT.parent == model_comparison.DEFAULT_OUT.parent \
         == docs / "figures" / "paper"
+
+
+def test_the_3d_model_explains_a_gap_only_by_reaching_the_papers_value():
+    from scripts.paper.model_comparison_text import _model_verdict
+
+    assert _model_verdict(paper=10.0, three_d=10.5, vertical=5.0) == "explains the vertical model's gap"
+    assert _model_verdict(paper=10.0, three_d=6.0, vertical=5.0) == "toward the paper by 20% of the gap"
+    assert _model_verdict(paper=10.0, three_d=4.0, vertical=5.0) == "away from the paper"
+    assert _model_verdict(paper=10.0, three_d=5.001, vertical=5.0).startswith("as the vertical model")
+    assert _model_verdict(paper=-12.0, three_d=-27.4, vertical=-24.1) == "away from the paper"

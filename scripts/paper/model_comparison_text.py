@@ -27,8 +27,11 @@ def _model_verdict(paper: float, three_d: float, vertical: float) -> str:
     """Whether the 3D model explains the vertical model's gap to the paper (the report's rule)."""
     if Row("3.3", "", paper, vertical, "").moves_to_paper({"3d": three_d}):
         return "explains the vertical model's gap"
+    share = abs(three_d - vertical) / abs(paper - vertical) if paper != vertical else float("inf")
+    if share < 0.01:
+        return "as the vertical model (< 1 % of the gap apart)"
     if (three_d - vertical) * (paper - vertical) > 0:
-        return f"toward the paper by {abs(three_d - vertical) / abs(paper - vertical):.0%} of the gap"
+        return f"toward the paper by {share:.0%} of the gap"
     return "away from the paper"
 
 
@@ -155,7 +158,8 @@ def case_by_model_section(figures: dict[str, Any]) -> list[str]:
              "vertical model), so the table compares the two models at equal n, not either with its converged value. "
              "The 3D model's track responses are on the left rail's line (§9). A 3D run of the 8-car train costs "
              f"{three_d['median_seconds']:.0f} s against {vertical['median_seconds']:.0f} s (median wall seconds per "
-             "point here), which is why the 800 points were not run on it.", ""]
+             "point on the 2-worker local cluster, other work beside it), which is why the 800 points were not run "
+             "on it.", ""]
     rows = []
     for name, entry3 in three_d["responses"].items():
         entry_v = vertical["responses"].get(name)
