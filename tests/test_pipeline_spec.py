@@ -138,3 +138,12 @@ def test_analysis_sections_are_required_and_refused(small_study):
     assert set(found) == {"pdem.exceedance_limits.acceleration:car9.body.z", "pdem.pdf_times[0]", "pdem.window"}
     spec = validate_spec(small_study(analysis="pdem", design={"n": 8}, random_parameters={"random": ["k_pc"]}))
     assert spec.random_parameters.n_sections == 2          # N follows the track's zone sections
+
+
+@pytest.mark.parametrize("entry", [{"a": 1}, ["k_s"], 3])
+def test_a_random_entry_that_is_not_a_type_name_is_located_not_a_crash(entry):
+    """(found by the OpenAPI check: a dict in random_parameters.random was a TypeError inside validation)"""
+    data = example_data("quick-pdem")
+    data["random_parameters"] = {**data["random_parameters"], "random": ["k_pc", entry]}
+    with pytest.raises(SpecError, match=r"random_parameters\.random\[1\]"):
+        validate_spec(data)

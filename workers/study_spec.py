@@ -512,7 +512,9 @@ class StudySpec(_ByModel):
         track = dict(data["track"]) if isinstance(data.get("track"), dict) else {}
         random = rp.get("random", DEFAULT_RANDOM_TYPES)
         for name in random if isinstance(random, list | tuple) else []:
-            key = FIELD_TYPES.get(name) if isinstance(name, str) else None
+            if not isinstance(name, str):
+                continue  # (not a type name: the field's own validation reports it, with its place)
+            key = FIELD_TYPES.get(name)
             kind = rp.get(name) if isinstance(rp.get(name), dict) else {}
             mean, value = kind.get("mean"), track.get(key)
             if key is None or (mean is None) == (value is None):
