@@ -459,10 +459,8 @@ class Track3DSpec(TrackSpec):
 
 
 # --------------------------------------------------------------------------- solver
-class SolverSpec(BaseModel):
+class SolverSpec(_SectionOfOneModel):
     """Time integration and wheel–rail contact solution."""
-
-    model_config = _STRICT
 
     dt: Annotated[float, Range(1e-7, 1e-3, "s")] = Field(1e-4, description="Time step, s.")
     scheme: Literal["newmark", "hht", "generalised-alpha"] = Field("newmark", description="Integration scheme.")
@@ -482,7 +480,6 @@ class SolverSpec(BaseModel):
     start: Literal["rest", "quasi-static"] = Field(
         "quasi-static", description="State at t = 0: the coupled static equilibrium at rest ('rest'), or with the "
         "track's static deflection moving with the train ('quasi-static', the vehicle at rest).")
-
     @model_validator(mode="after")
     def _stable(self) -> SolverSpec:
         if self.scheme == "newmark" and self.newmark_beta < 0.25 * (self.newmark_gamma + 0.5) ** 2 - 1e-12:
@@ -507,6 +504,35 @@ class SolverSpec(BaseModel):
         alpha_f = rho / (rho + 1)
         gamma = 0.5 - alpha_m + alpha_f
         return 0.25 * (1 - alpha_m + alpha_f) ** 2, gamma, alpha_m, alpha_f
+
+
+class Solver3DSpec(SolverSpec):
+    """The 3D model's solver: the vertical model's and the track window (``docs/model.md`` §13)."""
+
+    track_window: bool = Field(
+        False, description="3d model: integrate only the track near the train (from track_window_behind behind the last "
+        "wheelset, or behind the rearmost recorded track point once the train has passed it, to track_window_ahead "
+        "ahead of the first); the rest of the track is at rest. false: the whole track every step.")
+    track_window_ahead: Annotated[float, Range(2.0, 1000.0, "m")] = Field(
+        20.0, description="3d track window: its reach ahead of the first wheelset, m.")
+    track_window_behind: Annotated[float, Range(2.0, 1000.0, "m")] = Field(
+        20.0, description="3d track window: its reach behind the last wheelset (and the rearmost recorded track "
+        "point), m.")
+    track_window_layer: Annotated[float, Range(0.0, 100.0, "m")] = Field(
+        10.0, description="3d track window: length of the absorbing layer inside each of its ends, m.")
+    track_window_damping: Annotated[float, Range(0.0, 1e6, "1/s")] = Field(
+        2.0e4, description="3d track window: mass-proportional damping at its very ends, 1/s (growing "
+        "quadratically over track_window_layer).")
+
+    @model_validator(mode="after")
+    def _window_holds_its_layers(self) -> Solver3DSpec:
+        problems = [((name,), f"must exceed track_window_layer + 6 m = {self.track_window_layer + 6:g} m (the "
+                              "window's absorbing layer and its fixed end must stay clear of the wheels)")
+                    for name in ("track_window_ahead", "track_window_behind")
+                    if self.track_window and getattr(self, name) < self.track_window_layer + 6.0]
+        if problems:
+            raise located_errors("Solver3DSpec", problems)
+        return self
 
 
 # --------------------------------------------------------------------------- contact
@@ -570,7 +596,8 @@ class Contact3DSpec(ContactSpec):
 
 
 # The 3D-only fields each vertical section refuses by name.
-for _vertical, _three_d in ((CarSpec, Car3DSpec), (TrackSpec, Track3DSpec), (ContactSpec, Contact3DSpec)):
+for _vertical, _three_d in ((CarSpec, Car3DSpec), (TrackSpec, Track3DSpec), (ContactSpec, Contact3DSpec),
+                           (SolverSpec, Solver3DSpec)):
     _vertical._three_d_only = frozenset(_three_d.model_fields) - frozenset(_vertical.model_fields)
     _three_d._three_d_only = frozenset()
 
@@ -838,13 +865,15 @@ class Simulation3DSpec(SimulationSpec):
     train: Train3DSpec = Field(..., description="The train (cars; no moving loads).")  # type: ignore[assignment]
     track: Track3DSpec = Field(default_factory=Track3DSpec)  # type: ignore[assignment]
     contact: Contact3DSpec = Field(default_factory=Contact3DSpec)  # type: ignore[assignment]
+    solver: Solver3DSpec = Field(default_factory=Solver3DSpec)  # type: ignore[assignment]
 
 
 SimulationSpec._variants = {"vertical": VerticalSimulationSpec, "3d": Simulation3DSpec}
 
 #: The sections whose type depends on the model: (vertical class, 3D class) by field name.
 SECTIONS_BY_MODEL: dict[str, tuple[type[BaseModel], type[BaseModel]]] = {
-    "train": (TrainSpec, Train3DSpec), "track": (TrackSpec, Track3DSpec), "contact": (ContactSpec, Contact3DSpec)}
+    "train": (TrainSpec, Train3DSpec), "track": (TrackSpec, Track3DSpec), "contact": (ContactSpec, Contact3DSpec),
+    "solver": (SolverSpec, Solver3DSpec)}
 
 
 def output_decimation(output: OutputSpec, solver: SolverSpec) -> int:

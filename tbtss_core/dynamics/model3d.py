@@ -310,6 +310,7 @@ class InitialState3D:
     a: np.ndarray
     forces: np.ndarray  # (n_w, 4)
     rows: ContactRows
+    effective_rows: list[np.ndarray] = field(default_factory=list)  # each system's S in row form, S[i, i − d]
 
 
 def rows_at(model: Model3D, x_wheels: np.ndarray, z_irr: np.ndarray, y_irr: np.ndarray, slope: bool = False
@@ -342,7 +343,7 @@ def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = N
     per_sleeper = track.expand_fields(fields)
     values = track.matrices(per_sleeper)
     blocks = {"mass": [], "damping": [], "stiffness": []}
-    factors, mass_factors = [], []
+    factors, mass_factors, effective = [], [], []
     for pat, val in zip(track.patterns, values, strict=True):
         mats = {}
         for name in ("mass", "damping", "stiffness"):
@@ -351,7 +352,12 @@ def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = N
             blocks[name].append(mats[name])
         S = effective_matrix(scheme_of(spec), mats["mass"], mats["damping"], mats["stiffness"])
         bandwidth = max(pat["mass"].lower_bandwidth, pat["stiffness"].lower_bandwidth)
-        factors.append(BandedFactor.factorise(lower_banded(S, bandwidth), "track matrix"))
+        band = lower_banded(S, bandwidth)
+        factors.append(BandedFactor.factorise(band, "track matrix"))
+        s_rows = np.zeros_like(factors[-1].rows)
+        for d in range(bandwidth + 1):  # S[i, i − d] = band[d, i − d]
+            s_rows[d:, d] = band[d, :band.shape[1] - d]
+        effective.append(s_rows)
         mass_factors.append(BandedFactor.factorise(lower_banded(mats["mass"], bandwidth), "track mass matrix"))
     M = sp.block_diag(blocks["mass"] + [sp.csr_matrix(vehicle.mass)], format="csr")
     C = sp.block_diag(blocks["damping"] + [sp.csr_matrix(vehicle.damping)], format="csr")
@@ -379,7 +385,7 @@ def initial_state_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = N
     a[nt:] = rhs[nt:] / np.diag(vehicle.mass)
     for state in (u, v, a):
         state[np.abs(state) < FLUSH] = 0.0
-    return InitialState3D(per_sleeper, M, C, K, factors, static, u, v, a, forces, rows)
+    return InitialState3D(per_sleeper, M, C, K, factors, static, u, v, a, forces, rows, effective)
 
 
 def _window_lengths(model: Model3D, factors: list[BandedFactor]) -> tuple[int, int, int]:
@@ -433,19 +439,93 @@ def contact_power(model: Model3D, rows: ContactRows, u: np.ndarray, v: np.ndarra
     return power, creep_power
 
 
+def bay_rows(track: Track3DModel) -> np.ndarray:
+    """First system-local row of each sleeper bay in each system, shape (3, n_sleepers + 1).
+
+    Bay b holds the rail nodes from sleeper b up to (not including) sleeper b + 1 and sleeper b's
+    stack; each system is numbered bay by bay (``track3d._number``), so a bay range is a row range.
+    """
+    ns, ne = track.layout.n_sleepers, track.layout.elements_per_bay
+    out = np.empty((3, ns + 1), dtype=np.int64)
+    for s, node_dof in enumerate((track.sv_w, track.sl_v, track.a_w)):
+        out[s, :ns] = node_dof[np.arange(ns) * ne] - track.offsets[s]
+        out[s, ns] = track.offsets[s + 1] - track.offsets[s]
+    return out
+
+
+def _bay_of(track: Track3DModel, rows_of_bays: np.ndarray, dofs: np.ndarray) -> np.ndarray:
+    """The bay of each DOF of the combined track vector (any shape)."""
+    system = track.system_of_dof[dofs]
+    local = dofs - np.asarray(track.offsets)[system]
+    bays = np.empty(dofs.shape, dtype=np.int64)
+    for s in range(3):
+        at = system == s
+        bays[at] = np.searchsorted(rows_of_bays[s], local[at], side="right") - 1
+    return bays
+
+
+def _springs_by_bay(track: Track3DModel, groups: tuple, rows_of_bays: np.ndarray
+                    ) -> tuple[tuple, tuple[np.ndarray, np.ndarray, np.ndarray], int]:
+    """The spring groups sorted by their rearmost bay, each group's first spring per bay, and the
+    most bays a spring spans beyond its rearmost one."""
+    ns = track.layout.n_sleepers
+    s1, s2, s4 = groups[0:3], groups[3:9], groups[9:13]
+    dofs = (s1[0][:, None].astype(np.int64), np.column_stack([s2[0], s2[1]]).astype(np.int64),
+            s4[0].astype(np.int64))
+    sorted_groups, pointers, reach = [], [], 0
+    for group, d in zip((s1, s2, s4), dofs, strict=True):
+        bays = _bay_of(track, rows_of_bays, d) if d.size else np.zeros((0, 1), dtype=np.int64)
+        key = bays.min(axis=1) if d.size else np.zeros(0, dtype=np.int64)
+        if d.size:
+            reach = max(reach, int((bays.max(axis=1) - key).max()))
+        order = np.argsort(key, kind="stable")
+        sorted_groups += [np.ascontiguousarray(a[order]) for a in group]
+        pointers.append(np.searchsorted(key[order], np.arange(ns + 1), side="left").astype(np.int64))
+    return tuple(sorted_groups), (pointers[0], pointers[1], pointers[2]), reach
+
+
+def _recorded_track_x(model: Model3D) -> float:
+    """x of the rearmost recorded track DOF (+inf if no track DOF is recorded), m."""
+    track_rows = model.record_kind == 0
+    used = model.record_dofs[track_rows][model.record_weights[track_rows] != 0.0]
+    return float(model.track.dof_x[used].min()) if used.size else math.inf
+
+
 def _kernel_track(model: Model3D, start: InitialState3D, windows: tuple[int, int, int]) -> newmark3d.Track3D:
-    """The kernel's track bundle for one run (springs of the run's fields, the three factors, windows)."""
+    """The kernel's track bundle for one run (springs of the run's fields, the three factors, windows,
+    the track window)."""
     track, lay = model.track, model.track.layout
+    solver = model.spec.solver
+    # the window re-factorises its rear in copies of the factors; without it they are never written
+    copy = np.copy if solver.track_window else np.asarray
     u32 = np.uint32
     f0, f1, f2 = start.factors
+    rows_of_bays = bay_rows(track)
+    springs, (p1, p2, p4), reach = _springs_by_bay(track, track.spring_groups(start.fields), rows_of_bays)
+    order = np.argsort(track.lumped_mass_dofs, kind="stable")
+    lm_dofs = track.lumped_mass_dofs[order]
+    lm_ptr = np.stack([np.searchsorted(lm_dofs, track.offsets[s] + rows_of_bays[s]) for s in range(3)]).astype(np.int64)
     return newmark3d.Track3D(
         track.beam_dof0.astype(u32), track.beam_stiffness, track.beam_damping, track.beam_mass,
         track.torsion_dof.astype(u32), track.torsion_stiffness, track.torsion_damping, track.torsion_mass,
-        *track.spring_groups(start.fields), track.lumped_mass_dofs.astype(u32), track.lumped_mass, track.sv_w,
+        *springs, lm_dofs.astype(u32), np.ascontiguousarray(track.lumped_mass[order]), track.sv_w,
         track.sl_v, track.a_w, np.asarray(track.offsets, dtype=np.int64), f0.rows, f0.inv_d, f1.rows, f1.inv_d,
         f2.rows, f2.inv_d, bool(model.spec.track.rail_damping > 0), float(lay.x_start), float(lay.element_length),
         float(model.spec.track.rail_head_above_axis),
-        np.array([windows[0], windows[1], windows[2], windows[2]], dtype=np.int64))
+        np.array([windows[0], windows[1], windows[2], windows[2]], dtype=np.int64),
+        bool(solver.track_window), float(solver.track_window_ahead), float(solver.track_window_behind),
+        _recorded_track_x(model), float(model.spec.track.sleeper_spacing), int(lay.elements_per_bay), rows_of_bays,
+        p1, p2, p4, int(reach), lm_ptr, np.zeros(1, dtype=np.int64), *start.effective_rows,
+        *[copy(x) for f in start.factors for x in (f.rows, f.inv_d)],
+        int(round(solver.track_window_layer / model.spec.track.sleeper_spacing)), float(solver.track_window_damping),
+        np.ascontiguousarray(start.mass.diagonal()[:track.n_dof]), np.array([0, lay.n_sleepers], dtype=np.int64))
+
+
+def window_rows(track: newmark3d.Track3D, wheels: newmark3d.Wheels3D, step: int, dt: float, speed: float
+                ) -> list[tuple[int, int]]:
+    """The combined-vector rows [a, b) of each track system the window integrates at step ``step``."""
+    lo, hi = newmark3d._bays_at(step, dt, speed, track, wheels)
+    return [newmark3d._rows_of(track, s, lo, hi) for s in range(3)]
 
 
 def _kernel_wheels(model: Model3D, band: int) -> newmark3d.Wheels3D:
@@ -476,17 +556,26 @@ def start_run_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None)
     """:meth:`Model3D.start`: the run's kernel bundles and state at t = 0."""
     start = initial_state_3d(model, fields)
     nt = model.track.n_dof
-    u, v, a = start.u, start.v, start.a
+    u, v, a = start.u.copy(), start.v.copy(), start.a.copy()
+    windows = _window_lengths(model, start.factors)
+    band = _wheelset_band(model, windows)
+    cars = newmark3d.CarSolve(model.car_inverse, model.car_dof0, CAR_DOFS, model.wheelset_compliance)
+    kernel_track, kernel_wheels = _kernel_track(model, start, windows), _kernel_wheels(model, band)
+    dt, speed = model.spec.solver.dt, model.spec.speed
+    first = window_rows(kernel_track, kernel_wheels, 0, dt, speed)
+    if kernel_track.window:  # the track outside the window at t = 0 is held at rest in its static position
+        inside = np.zeros(nt, dtype=bool)
+        for a_row, b_row in first:
+            inside[a_row:b_row] = True
+        for x in (v, a):
+            x[:nt][~inside] = 0.0
     at, av = a[:nt].copy(), a[nt:].copy()
     mat, mav = start.mass[:nt, :nt] @ at, model.vehicle.mass @ av
     force = np.ascontiguousarray(start.forces.copy())
     state = State(u[:nt].copy(), v[:nt].copy(), at, mat.copy(), mat, u[nt:].copy(), v[nt:].copy(), av, mav.copy(),
                   mav, force)
-    windows = _window_lengths(model, start.factors)
-    band = _wheelset_band(model, windows)
-    cars = newmark3d.CarSolve(model.car_inverse, model.car_dof0, CAR_DOFS, model.wheelset_compliance)
-    arguments = (scheme_of(model.spec), controls_of(model.spec), _kernel_track(model, start, windows),
-                 model.vehicle_matrices, cars, _kernel_wheels(model, band))
+    arguments = (scheme_of(model.spec), controls_of(model.spec), kernel_track, model.vehicle_matrices, cars,
+                 kernel_wheels)
     energy, energy_state = _start_energy_3d(model, start) if model.spec.output.energy else (None, np.zeros(6))
     recorded = np.column_stack([force[:, 0], model.wheels.side * force[:, 2]])
     track = model.track
@@ -498,5 +587,11 @@ def start_run_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None)
         "creep_coefficients": {name: dict(zip(("f11", "f22", "f23", "f33"), row.tolist(), strict=True))
                                for name, row in zip(model.wheel_names, model.wheels.creep, strict=True)},
         "static_residual": start.static.residual, "static_iterations": start.static.iterations,
-        "window_dofs": list(windows), "wheelset_band": band}
+        "window_dofs": list(windows), "wheelset_band": band,
+        "track_window": {"on": kernel_track.window, "ahead_m": kernel_track.window_ahead,
+                         "behind_m": kernel_track.window_behind,
+                         "rear_limit_x": kernel_track.keep_x if math.isfinite(kernel_track.keep_x) else None,
+                         "rows_at_start": sum(b - a for a, b in first),
+                         "rows_at_end": sum(b - a for a, b in window_rows(kernel_track, kernel_wheels, model.n_steps,
+                                                                           dt, speed))}}
     return RunStart(arguments, state, recorded, energy, energy_state, metadata)

@@ -42,19 +42,19 @@ from tbtss_core.dynamics.kernel import (
     beam_forces,
     beam_mass_times,
     dot,
-    finish_step,
     hermite,
     hertz_potential,
     keep_largest,
+    matvec_add,
     newton_failed,
     newton_verdict,
-    predict_track,
     predict_vehicle,
     quadratic,
     rail_element,
     store_energy,
     window_dot,
 )
+from tbtss_core.dynamics.scheme import carry_balance, correct, history_rhs, predict
 from tbtss_core.model.creep import wheel_forces
 
 SQRT_HALF = 0.7071067811865476
@@ -63,7 +63,18 @@ SQRT_HALF = 0.7071067811865476
 @step_piece
 def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damped, s1_i, s1_k, s1_c,
                        s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, u, v, out, scale):
-    """out += scale·(K u + C v) of the 3D track, element by element.
+    """out += scale·(K u + C v) of the whole 3D track (:func:`internal_forces_part` over every element)."""
+    internal_forces_part(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damped, s1_i, s1_k, s1_c, s2_a, s2_b,
+                         s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, u, v, out, scale,
+                         0, beam_dof0.shape[1] - 1, 0, s1_i.shape[0], 0, s2_a.shape[0], 0, s4_i.shape[0])
+
+
+@step_piece
+def internal_forces_part(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damped, s1_i, s1_k, s1_c,
+                         s2_a, s2_b, s2_ca, s2_cb, s2_k, s2_c, s4_i, s4_coef, s4_k, s4_c, u, v, out, scale,
+                         e0, e1, q1a, q1b, q2a, q2b, q4a, q4b):
+    """out += scale·(K u + C v) of the rail elements e0 ≤ e < e1 and the springs q1a ≤ q < q1b (one DOF),
+    q2a ≤ q < q2b (two), q4a ≤ q < q4b (three or four), element by element.
 
     Parameters
     ----------
@@ -83,14 +94,15 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
         Springs on three or four DOFs: elongation Σ coef[m]·u[i[m]] (unused entries zero).
     u, v, out : ndarray, shape (n_dof,)
     scale : float
+    e0, e1, q1a, q1b, q2a, q2b, q4a, q4b : int
+        The elements and springs to apply (the track window, or all of them).
     """
-    n_nodes = beam_dof0.shape[1]
     for g in range(beam_dof0.shape[0]):
-        beam_forces(beam_dof0[g], beam_k[g], beam_c[g], damped, u, v, out, scale)
+        beam_forces(beam_dof0[g, e0:e1 + 1], beam_k[g], beam_c[g], damped, u, v, out, scale)
     for g in range(tors_dof.shape[0]):
         kt = tors_k[g, 0, 0]
         ct = tors_c[g, 0, 0]
-        for e in range(n_nodes - 1):
+        for e in range(e0, e1):
             a = tors_dof[g, e]
             b = tors_dof[g, e + 1]
             f = kt * (u[a] - u[b])
@@ -98,10 +110,10 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
                 f += ct * (v[a] - v[b])
             out[a] += scale * f
             out[b] -= scale * f
-    for q in range(s1_i.shape[0]):
+    for q in range(q1a, q1b):
         i0 = s1_i[q]
         out[i0] += scale * (s1_k[q] * u[i0] + s1_c[q] * v[i0])
-    for q in range(s2_a.shape[0]):
+    for q in range(q2a, q2b):
         i0 = s2_a[q]
         i1 = s2_b[q]
         c0 = s2_ca[q]
@@ -109,7 +121,7 @@ def internal_forces_3d(beam_dof0, beam_k, beam_c, tors_dof, tors_k, tors_c, damp
         f = scale * (s2_k[q] * (c0 * u[i0] + c1 * u[i1]) + s2_c[q] * (c0 * v[i0] + c1 * v[i1]))
         out[i0] += f * c0
         out[i1] += f * c1
-    for q in range(s4_i.shape[0]):
+    for q in range(q4a, q4b):
         i0 = s4_i[q, 0]
         i1 = s4_i[q, 1]
         i2 = s4_i[q, 2]
@@ -132,19 +144,214 @@ def mass_times_3d(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, ou
     """out = M x of the 3D track (consistent rail masses, lumped sleepers and blocks)."""
     for k in range(out.shape[0]):
         out[k] = 0.0
-    n_nodes = beam_dof0.shape[1]
+    _mass_times_part(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, out, 0, beam_dof0.shape[1] - 1, 0,
+                     lm_dofs.shape[0])
+
+
+@step_piece
+def _mass_times_part(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x, out, e0, e1, l0, l1):
+    """out += M x of the rail elements e0 ≤ e < e1 and the lumped masses l0 ≤ q < l1."""
     for g in range(beam_dof0.shape[0]):
-        beam_mass_times(beam_dof0[g], beam_m[g], x, out)
+        beam_mass_times(beam_dof0[g, e0:e1 + 1], beam_m[g], x, out)
     for g in range(tors_dof.shape[0]):
         m0 = tors_m[g, 0, 0]
         m1 = tors_m[g, 0, 1]
-        for e in range(n_nodes - 1):
+        for e in range(e0, e1):
             a = tors_dof[g, e]
             b = tors_dof[g, e + 1]
             out[a] += m0 * x[a] + m1 * x[b]
             out[b] += m1 * x[a] + m0 * x[b]
-    for q in range(lm_dofs.shape[0]):
+    for q in range(l0, l1):
         out[lm_dofs[q]] += lm_values[q] * x[lm_dofs[q]]
+
+
+@step_piece
+def active_bays(x_rear, x_front, x_start, bay_length, behind, ahead, n_bays):
+    """The sleeper bays [lo, hi) from ``behind`` m behind x_rear to ``ahead`` m ahead of x_front (clipped)."""
+    lo = int(np.floor((x_rear - behind - x_start) / bay_length))
+    hi = int(np.floor((x_front + ahead - x_start) / bay_length)) + 1
+    lo = min(max(lo, 0), n_bays)
+    hi = min(max(hi, lo), n_bays)
+    return lo, hi
+
+
+@step_piece
+def _bays_at(step, dt, speed, track, wheels):
+    """The track window's bays [lo, hi) at t = step·Δt (every bay without the window).
+
+    Its rear follows the last wheelset or the rearmost recorded track point (``track.keep_x``),
+    whichever is further back, so that a record at a fixed x stays integrated once reached.
+    """
+    n_bays = track.bay_rows.shape[1] - 1
+    if not track.window:
+        return 0, n_bays
+    x0 = wheels.ws_x0
+    rear = x0[0]
+    front = x0[0]
+    for k in range(1, x0.shape[0]):
+        rear = min(rear, x0[k])
+        front = max(front, x0[k])
+    shift = speed * step * dt
+    rear = min(rear + shift, track.keep_x)
+    return active_bays(rear, front + shift, track.x_start, track.bay_length, track.window_behind,
+                       track.window_ahead, n_bays)
+
+
+#: Bays over which the factor of the window's matrix differs from the whole track's beyond its rear's
+#: absorbing layer (measured: rows beyond ≈ 5 bays from a fixed end agree to 1e-15, Newmark and
+#: HHT-α, every system).
+BOUNDARY_BAYS = 8
+
+
+@step_piece
+def _layer_eta(track, b, lo, hi):
+    """Mass-proportional damping η (1/s) of bay b in the window [lo, hi)'s absorbing layers.
+
+    η grows quadratically to ``track.layer_eta`` over the ``track.layer_bays`` outermost bays of
+    each end of the window (none at an end of the track itself, which has its own layer).
+    """
+    n_layer = track.layer_bays
+    eta = 0.0
+    if n_layer <= 0:
+        return eta
+    if lo > 0 and b < lo + n_layer:
+        xi = (lo + n_layer - b - 0.5) / n_layer
+        eta += track.layer_eta * xi * xi
+    if hi < track.bay_rows.shape[1] - 1 and b >= hi - n_layer:
+        xi = (b - (hi - n_layer) + 0.5) / n_layer
+        eta += track.layer_eta * xi * xi
+    return eta
+
+
+@step_piece
+def _refactor(srows, wrows, winv, mdiag, cdiag, a, e, fresh, track, s, b0, lo, hi):
+    """Rows [a, e) of ``wrows``/``winv`` ← the LDLᵀ factor of the window's matrix.
+
+    The window's matrix is S with the rows before ``a`` removed when ``fresh`` (its rear is held at
+    rest: a fixed end, whose factor differs from the whole track's only in a boundary layer of a few
+    bays) and ``cdiag``·η·M_ii added on the diagonal of its absorbing layers' rows
+    (:func:`_layer_eta`, cdiag = (1 − α_f)γΔt); without ``fresh`` the rows before ``a`` are taken as
+    they are (the factor continued). ``srows[i, d] = S[i, i − d]``, ``mdiag`` the system's diag(M);
+    row a is in bay b0.
+    """
+    w = wrows.shape[1] - 1
+    off = track.bay_rows[s]
+    b = b0
+    for i in range(a, e):
+        while off[b + 1] <= i:
+            b += 1
+        first = i - w if i - w > 0 else 0
+        if fresh and first < a:
+            first = a
+        for d in range(w, 0, -1):  # columns j = i − d in ascending order
+            j = i - d
+            if j < first:
+                wrows[i, d] = 0.0
+                continue
+            t = srows[i, d]
+            for k in range(first, j):
+                t -= wrows[i, i - k] * wrows[j, j - k] / winv[k]
+            wrows[i, d] = t * winv[j]
+        t = srows[i, 0] + cdiag * _layer_eta(track, b, lo, hi) * mdiag[i]
+        for k in range(first, i):
+            t -= wrows[i, i - k] * wrows[i, i - k] / winv[k]
+        winv[i] = 1.0 / t
+
+
+@step_piece
+def _restore(rows, inv_d, wrows, winv, a, e):
+    """Rows [a, e) of the window's factor ← the whole track's."""
+    for i in range(a, e):
+        for d in range(rows.shape[1]):
+            wrows[i, d] = rows[i, d]
+        winv[i] = inv_d[i]
+
+
+@step_piece
+def _refactor_system(track, s, srows, rows, inv_d, wrows, winv, cdiag, lo_old, hi_old, lo, hi):
+    """:func:`_move_ends` for system s."""
+    br = track.bay_rows[s]
+    n_bays = br.shape[0] - 1
+    span = track.layer_bays + BOUNDARY_BAYS
+    mdiag = track.mass_diag[track.offsets[s]:track.offsets[s + 1]]
+    _restore(rows, inv_d, wrows, winv, br[lo_old], br[min(lo_old + span, n_bays)])
+    _restore(rows, inv_d, wrows, winv, br[max(hi_old - track.layer_bays, 0)], br[hi_old])
+    if lo > 0:
+        _refactor(srows, wrows, winv, mdiag, cdiag, br[lo], br[min(lo + span, hi)], True, track, s, lo, lo, hi)
+    if hi < n_bays and track.layer_bays > 0:
+        b0 = max(hi - track.layer_bays, lo)
+        _refactor(srows, wrows, winv, mdiag, cdiag, br[b0], br[hi], False, track, s, b0, lo, hi)
+
+
+@step_piece
+def _move_ends(scheme, track, lo, hi):
+    """Re-factorise the window's ends (the rear's fixed end, both absorbing layers) when the window moved."""
+    lo_old, hi_old = track.ends[0], track.ends[1]
+    if lo_old == lo and hi_old == hi:
+        return
+    cdiag = scheme.oaf * scheme.gdt
+    _refactor_system(track, 0, track.srows0, track.rows0, track.inv0, track.wrows0, track.winv0, cdiag, lo_old, hi_old,
+                     lo, hi)
+    _refactor_system(track, 1, track.srows1, track.rows1, track.inv1, track.wrows1, track.winv1, cdiag, lo_old, hi_old,
+                     lo, hi)
+    _refactor_system(track, 2, track.srows2, track.rows2, track.inv2, track.wrows2, track.winv2, cdiag, lo_old, hi_old,
+                     lo, hi)
+    track.ends[0] = lo
+    track.ends[1] = hi
+
+
+@step_piece
+def _layer_forces(scheme, track, lo, hi, vp, rhs):
+    """rhs −= (1 − α_f)·η·M_ii·ṽ_i on the rows of the window's absorbing layers."""
+    n_layer = track.layer_bays
+    if n_layer <= 0:
+        return
+    n_bays = track.bay_rows.shape[1] - 1
+    for b in range(lo, hi):
+        if b >= lo + n_layer and b < hi - n_layer:
+            continue
+        c = scheme.oaf * _layer_eta(track, b, lo, hi)
+        if c == 0.0 or b >= n_bays:
+            continue
+        for s in range(3):
+            a, e = _rows_of(track, s, b, b + 1)
+            for i in range(a, e):
+                rhs[i] -= c * track.mass_diag[i] * vp[i]
+
+
+@step_piece
+def _rows_of(track, s, lo, hi):
+    """Rows [a, b) of system s in the combined track vector for the bays [lo, hi)."""
+    off = track.offsets[s]
+    return off + track.bay_rows[s, lo], off + track.bay_rows[s, hi]
+
+
+@step_piece
+def _parts(track, lo, hi):
+    """Rail elements and springs that touch a DOF of the bays [lo, hi): (e0, e1, q1a, q1b, q2a, q2b, q4a, q4b)."""
+    ne = track.elements_per_bay
+    n_elements = track.beam_dof0.shape[1] - 1
+    e0 = lo * ne - 1 if lo > 0 else 0
+    e1 = hi * ne if hi * ne < n_elements else n_elements
+    first = lo - track.spring_reach if lo > track.spring_reach else 0
+    p1, p2, p4 = track.spring_ptr1, track.spring_ptr2, track.spring_ptr4
+    return e0, e1, p1[first], p1[hi], p2[first], p2[hi], p4[first], p4[hi]
+
+
+@step_piece
+def _rest(track, state, lo0, lo):
+    """Hold the rows of the bays [lo0, lo) (just left behind by the window) at rest where they are.
+
+    Their velocities and accelerations become zero, their displacements stay: the window's rear end
+    is then a fixed end at the wake's last position, and the spring forces across it do not jump (a
+    jump of the displacements to zero sends a pulse into the rails that reaches the records tens of
+    metres ahead).
+    """
+    for s in range(3):
+        a, b = _rows_of(track, s, lo0, lo)
+        for k in range(a, b):
+            state.vt[k] = 0.0
+            state.at[k] = 0.0
 
 
 @step_piece
@@ -320,6 +527,39 @@ class Track3D(NamedTuple):
         x of the first rail node, rail element length, rail head height above the roll axis, m.
     windows : ndarray of int, shape (4,)
         Substitution length of each rail load vector (S_vert w, S_lat head, A w, A head), DOFs.
+    window : bool
+        Integrate only the track window (:func:`_bays_at`), else the whole track.
+    window_ahead, window_behind : float
+        The window's reach ahead of the first wheelset and behind the last one, m.
+    keep_x : float
+        The window's rear never passes ``window_behind`` behind this x (the rearmost recorded track
+        point; +inf: none), m.
+    bay_length : float
+        Sleeper spacing, m (bay b starts at ``x_start + b·bay_length``).
+    elements_per_bay : int
+    bay_rows : ndarray of int, shape (3, n_bays + 1)
+        First system-local row of each bay in each system (the systems are numbered bay by bay).
+    spring_ptr1, spring_ptr2, spring_ptr4 : ndarray of int, shape (n_bays + 1,)
+        First spring of each group whose rearmost DOF is in bay b or later (springs sorted so).
+    spring_reach : int
+        Bays a spring spans beyond its rearmost one.
+    lm_ptr : ndarray of int, shape (3, n_bays + 1)
+        First lumped mass (sorted by DOF) of each system's bay b.
+    active_rows : ndarray of int, shape (1,)
+        Track rows integrated so far, summed over the steps (the window's work; updated by the loop).
+    srows0, srows1, srows2
+        Each system's S in row form (``srows[i, d] = S[i, i − d]``, the factor's width).
+    wrows0, winv0, wrows1, winv1, wrows2, winv2
+        The factors the window's substitutions use: the whole track's with the rows of the window's
+        ends re-factorised (:func:`_move_ends`; without the window, the whole track's factors).
+    layer_bays : int
+        Bays of the absorbing layer at each end of the window (0: none).
+    layer_eta : float
+        Its mass-proportional damping at the window's very ends, 1/s.
+    mass_diag : ndarray, shape (n_dof,)
+        diag(M) of the track.
+    ends : ndarray of int, shape (2,)
+        The window [lo, hi) the ends of ``wrows`` were factorised for (updated by the loop).
     """
 
     beam_dof0: np.ndarray
@@ -360,6 +600,32 @@ class Track3D(NamedTuple):
     element_length: float
     head: float
     windows: np.ndarray
+    window: bool
+    window_ahead: float
+    window_behind: float
+    keep_x: float
+    bay_length: float
+    elements_per_bay: int
+    bay_rows: np.ndarray
+    spring_ptr1: np.ndarray
+    spring_ptr2: np.ndarray
+    spring_ptr4: np.ndarray
+    spring_reach: int
+    lm_ptr: np.ndarray
+    active_rows: np.ndarray
+    srows0: np.ndarray
+    srows1: np.ndarray
+    srows2: np.ndarray
+    wrows0: np.ndarray
+    winv0: np.ndarray
+    wrows1: np.ndarray
+    winv1: np.ndarray
+    wrows2: np.ndarray
+    winv2: np.ndarray
+    layer_bays: int
+    layer_eta: float
+    mass_diag: np.ndarray
+    ends: np.ndarray
 
 
 class CarSolve(NamedTuple):
@@ -456,6 +722,7 @@ class _Work3D(NamedTuple):
     piv: np.ndarray
     tmp: tuple  # small scratch vectors (_scratch)
     zeros: tuple  # zeros shaped as beam_k, beam_c, tors_k, tors_c, s1_k, s1_c, s2_k, s2_c, s4_k, s4_c (energy terms)
+    bays: np.ndarray  # (2,) the track window [lo, hi) of the step (bays)
 
 
 @njit(cache=True)
@@ -485,7 +752,7 @@ def _allocate_3d(track, wheels, nt, nv):
                    (np.zeros_like(track.beam_k), np.zeros_like(track.beam_c), np.zeros_like(track.tors_k),
                     np.zeros_like(track.tors_c), np.zeros_like(track.s1_k), np.zeros_like(track.s1_c),
                     np.zeros_like(track.s2_k), np.zeros_like(track.s2_c), np.zeros_like(track.s4_k),
-                    np.zeros_like(track.s4_c)))
+                    np.zeros_like(track.s4_c)), np.zeros(2, dtype=np.int64))
 
 
 @step_piece
@@ -503,15 +770,34 @@ def _system(track, vec):
 def _predict_3d(scheme, track, vehicle, cars, state, w):
     """Predictors, right-hand sides and the solves without the new contact forces (steps 1–3)."""
     t = track
-    predict_track(scheme, state, w.up, w.vp, w.rhs)
-    internal_forces_3d(t.beam_dof0, t.beam_k, t.beam_c, t.tors_dof, t.tors_k, t.tors_c, t.rail_damped, t.s1_i, t.s1_k,
-                       t.s1_c, t.s2_a, t.s2_b, t.s2_ca, t.s2_cb, t.s2_k, t.s2_c, t.s4_i, t.s4_coef, t.s4_k, t.s4_c,
-                       w.up, w.vp, w.rhs, -scheme.oaf)
+    lo, hi = w.bays[0], w.bays[1]
+    # the predictors also on the bays next to the window (at rest: zero), which the force pass reads
+    pad = t.spring_reach if t.spring_reach > 1 else 1
+    n_bays = t.bay_rows.shape[1] - 1
+    plo = lo - pad if lo > pad else 0
+    phi = hi + pad if hi + pad < n_bays else n_bays
+    for s in range(3):
+        a, b = _rows_of(t, s, plo, phi)
+        predict(scheme, state.ut[a:b], state.vt[a:b], state.at[a:b], w.up[a:b], w.vp[a:b])
+        a, b = _rows_of(t, s, lo, hi)
+        history_rhs(scheme, state.et[a:b], state.mat[a:b], w.rhs[a:b])
+    e0, e1, q1a, q1b, q2a, q2b, q4a, q4b = _parts(t, lo, hi)
+    internal_forces_part(t.beam_dof0, t.beam_k, t.beam_c, t.tors_dof, t.tors_k, t.tors_c, t.rail_damped, t.s1_i,
+                         t.s1_k, t.s1_c, t.s2_a, t.s2_b, t.s2_ca, t.s2_cb, t.s2_k, t.s2_c, t.s4_i, t.s4_coef, t.s4_k,
+                         t.s4_c, w.up, w.vp, w.rhs, -scheme.oaf, e0, e1, q1a, q1b, q2a, q2b, q4a, q4b)
+    if t.window:
+        _layer_forces(scheme, t, lo, hi, w.vp, w.rhs)
     predict_vehicle(scheme, vehicle, state, w.uvp, w.vvp, w.rhs_v)
-    o0, o1, o2, o3 = t.offsets[0], t.offsets[1], t.offsets[2], t.offsets[3]
-    forward_any(t.rows0, w.rhs[o0:o1], w.y[o0:o1], w.counter)
-    forward_any(t.rows1, w.rhs[o1:o2], w.y[o1:o2], w.counter)
-    forward_any(t.rows2, w.rhs[o2:o3], w.y[o2:o3], w.counter)
+    # the substitutions of the window's rows alone: the rows behind it are at rest (a zero right-hand
+    # side), those ahead of it are never read
+    l0, h0 = t.bay_rows[0, lo], t.bay_rows[0, hi]
+    l1, h1 = t.bay_rows[1, lo], t.bay_rows[1, hi]
+    l2, h2 = t.bay_rows[2, lo], t.bay_rows[2, hi]
+    o0, o1, o2 = t.offsets[0], t.offsets[1], t.offsets[2]
+    forward_any(t.wrows0[l0:h0], w.rhs[o0 + l0:o0 + h0], w.y[o0 + l0:o0 + h0], w.counter)
+    forward_any(t.wrows1[l1:h1], w.rhs[o1 + l1:o1 + h1], w.y[o1 + l1:o1 + h1], w.counter)
+    forward_any(t.wrows2[l2:h2], w.rhs[o2 + l2:o2 + h2], w.y[o2 + l2:o2 + h2], w.counter)
+    t.active_rows[0] += (h0 - l0) + (h1 - l1) + (h2 - l2)
     m = cars.per_car
     for c in range(cars.dof0.shape[0]):
         d0 = cars.dof0[c]
@@ -608,8 +894,9 @@ def _rail_windows(n, scheme, speed, energy, track, wheels, w):
             w.element[k] = e
         for vec in range(4):
             rows, inv, off, size = _system(track, vec)
+            end = track.bay_rows[vec if vec < 2 else 2, w.bays[1]]  # the window's end (= size without it)
             start = w.zstart[k, vec]
-            m_len, yd = _combine_units(k, vec, inv, start, track.windows[vec], size, w, off)
+            m_len, yd = _combine_units(k, vec, inv, start, track.windows[vec], end, w, off)
             w.zlen[k, vec] = m_len
             w.rail0[k, vec, 0] = _apply(w.dofs[k, vec], w.wts[k, vec], w.up, off) + scheme.bdt2 * yd
             w.rail0[k, vec, 1] = _apply(w.dofs[k, vec], w.wts[k, vec], w.vp, off) + scheme.gdt * yd
@@ -864,10 +1151,15 @@ def _correct_3d(scheme, track, vehicle, cars, wheels, state, w):
         for vec in range(4):
             off = _system(track, vec)[2]
             add_window(w.y, off, w.zstart[k, vec], w.zlen[k, vec], w.z[k, vec], oaf * w.loads[k, vec])
-    o0, o1, o2, o3 = track.offsets[0], track.offsets[1], track.offsets[2], track.offsets[3]
-    backward_rows_any(track.rows0, track.inv0, w.y[o0:o1], state.at[o0:o1], w.counter)
-    backward_rows_any(track.rows1, track.inv1, w.y[o1:o2], state.at[o1:o2], w.counter)
-    backward_rows_any(track.rows2, track.inv2, w.y[o2:o3], state.at[o2:o3], w.counter)
+    t = track
+    lo, hi = w.bays[0], w.bays[1]
+    l0, h0 = t.bay_rows[0, lo], t.bay_rows[0, hi]
+    l1, h1 = t.bay_rows[1, lo], t.bay_rows[1, hi]
+    l2, h2 = t.bay_rows[2, lo], t.bay_rows[2, hi]
+    o0, o1, o2 = t.offsets[0], t.offsets[1], t.offsets[2]
+    backward_rows_any(t.wrows0[l0:h0], t.winv0[l0:h0], w.y[o0 + l0:o0 + h0], state.at[o0 + l0:o0 + h0], w.counter)
+    backward_rows_any(t.wrows1[l1:h1], t.winv1[l1:h1], w.y[o1 + l1:o1 + h1], state.at[o1 + l1:o1 + h1], w.counter)
+    backward_rows_any(t.wrows2[l2:h2], t.winv2[l2:h2], w.y[o2 + l2:o2 + h2], state.at[o2 + l2:o2 + h2], w.counter)
     for k in range(wheels.ws_dof.shape[0]):
         _wheelset_forces(wheels, force, k, w.qg[k])
         c = wheels.ws_car[k]
@@ -878,10 +1170,39 @@ def _correct_3d(scheme, track, vehicle, cars, wheels, state, w):
                 col = wheels.ws_dof[k, m] - d0
                 for i in range(cars.per_car):
                     w.av_new[d0 + i] += cars.inverse[c, i, col] * fq
+    _finish_3d(scheme, track, vehicle, state, lo, hi, w)
+
+
+@step_piece
+def _finish_3d(scheme, track, vehicle, state, lo, hi, w):
+    """``kernel.finish_step`` on the window's rows: the correctors and the recursion of e_n (track, vehicle)."""
+    t = track
     if scheme.generalised:
-        t = track
-        mass_times_3d(t.beam_dof0, t.beam_m, t.tors_dof, t.tors_m, t.lm_dofs, t.lm_values, state.at, w.work_t)
-    finish_step(scheme, vehicle, state, w.up, w.vp, w.uvp, w.vvp, w.av_new, w.work_t, w.work_v)
+        for s in range(3):
+            a, b = _rows_of(t, s, lo, hi)
+            for k in range(a, b):
+                w.work_t[k] = 0.0
+        e0, e1, _, _, _, _, _, _ = _parts(t, lo, hi)
+        _mass_times_part(t.beam_dof0, t.beam_m, t.tors_dof, t.tors_m, t.lm_dofs, t.lm_values, state.at, w.work_t,
+                         e0, e1, t.lm_ptr[0, lo], t.lm_ptr[0, hi])
+        _mass_times_part(t.beam_dof0, t.beam_m, t.tors_dof, t.tors_m, t.lm_dofs, t.lm_values, state.at, w.work_t,
+                         e0, e0, t.lm_ptr[1, lo], t.lm_ptr[1, hi])
+        _mass_times_part(t.beam_dof0, t.beam_m, t.tors_dof, t.tors_m, t.lm_dofs, t.lm_values, state.at, w.work_t,
+                         e0, e0, t.lm_ptr[2, lo], t.lm_ptr[2, hi])
+    for s in range(3):
+        a, b = _rows_of(t, s, lo, hi)
+        correct(scheme, w.up[a:b], w.vp[a:b], state.at[a:b], state.ut[a:b], state.vt[a:b])
+        if scheme.generalised:
+            carry_balance(scheme, w.work_t[a:b], state.et[a:b], state.mat[a:b])
+    # the vehicle's part as in kernel.finish_step
+    correct(scheme, w.uvp, w.vvp, w.av_new, state.uv, state.vv)
+    if scheme.generalised:
+        for k in range(w.work_v.shape[0]):
+            w.work_v[k] = 0.0
+        matvec_add(vehicle.m_ptr, vehicle.m_idx, vehicle.m_val, w.av_new, w.work_v, 1.0)
+        carry_balance(scheme, w.work_v, state.ev, state.mav)
+    for k in range(w.av_new.shape[0]):
+        state.av[k] = w.av_new[k]
 
 
 @step_piece
@@ -958,6 +1279,14 @@ def step(n, scheme, controls, track, vehicle, cars, wheels, state, w, stats):
     :class:`Wheels3D`, ``State`` (``force`` (n_w, 4) = (N, Fx, H, Mz); updated in place), the work
     arrays of :func:`allocate`. ``loop.integrate`` checks the displacements and records.
     """
+    lo0 = _bays_at(n, scheme.dt, controls.speed, track, wheels)[0]
+    lo, hi = _bays_at(n + 1, scheme.dt, controls.speed, track, wheels)
+    if lo > lo0:
+        _rest(track, state, lo0, lo)
+    if track.window:
+        _move_ends(scheme, track, lo, hi)
+    w.bays[0] = lo
+    w.bays[1] = hi
     _predict_3d(scheme, track, vehicle, cars, state, w)
     _rail_windows(n, scheme, controls.speed, controls.energy, track, wheels, w)
     _influence(wheels, w)
