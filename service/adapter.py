@@ -47,7 +47,7 @@ from service.registry import Registry, StoreUnavailable, StudyRecord, store_fail
 from service.results import inside_store, symlinks_in
 from service.settings import Settings
 from service.store_health import StoreHealth
-from workers import graph, runner, store
+from workers import graph, runner, store, sweep
 from workers.location import remove_tree
 from workers.study_spec import SpecError, StudySpec, validate_spec
 
@@ -260,12 +260,21 @@ class StudyService:
             except Exception:  # noqa: BLE001 - a damaged folder is not listed, the others are
                 log.warning("study folder %s is unreadable; not listed", study_id, exc_info=True)
                 continue
-            finished = status.complete or (status.status == "cancelled" and status.finished_at)
+            done, total, started_at = status.done, status.total, status.started_at
+            if sweep.is_sweep(self.store_dir, study_id):
+                # a sweep's own root runs no design: it has ended once its driver recorded the end, its
+                # points are its values' (each value's status is read from its child, as for any sweep)
+                finished = status.status in TERMINAL_STORE and bool(status.finished_at)
+                if finished:
+                    done, total, first_start = sweep.stored_progress(self.store_dir, study_id)
+                    started_at = started_at or first_start
+            else:
+                finished = status.complete or (status.status == "cancelled" and status.finished_at)
             if not finished:
                 continue  # possibly running elsewhere (tbtss run); listed once it has finished and the API restarts
             self.registry.insert(StudyRecord(
-                study_id, status.name, status.analysis, Status(status.status), False, status.done, status.total,
-                status.created_at, status.started_at, status.finished_at, status.error, origin="store"))
+                study_id, status.name, status.analysis, Status(status.status), False, done, total,
+                status.created_at, started_at, status.finished_at, status.error, origin="store"))
 
     async def _recover(self, record: StudyRecord) -> None:
         outcome, error, at, alive, status = None, None, store.utc_now(), False, None
@@ -377,8 +386,6 @@ class StudyService:
     async def _submit(self, study_id: str) -> None:
         from distributed import fire_and_forget
 
-        from workers import sweep
-
         try:
             if await asyncio.to_thread(sweep.is_sweep, self.store_dir, study_id):
                 await self._run_sweep(study_id)
@@ -399,8 +406,6 @@ class StudyService:
     async def _run_sweep(self, study_id: str) -> None:
         """Run (or resume) a sweep's values one after another on this process's client
         (:func:`workers.sweep.run_async`), its progress and outcome fed to the sweep's machine."""
-        from workers import sweep
-
         handle = sweep.AsyncSweepRun(self.client, self.store_dir, study_id)
         try:
             await asyncio.to_thread(sweep.clear_cancel, self.store_dir, study_id)
@@ -449,7 +454,10 @@ class StudyService:
             await self._submit(study_id)
             return
         log.info("study %s: following the graph %s submitted before this process started", study_id, token)
-        await self._follow(study_id, graph.StudyRun(study_id, path, token, {"summary": [final]}, final, self.client))
+        # the design's future too: until it ends the design task writes the root attributes (StudyRun.design_ended)
+        design = Future(graph.design_key(token), self.client)
+        await self._follow(study_id, graph.StudyRun(study_id, path, token, {"design": [design], "summary": [final]},
+                                                    final, self.client))
 
     async def _follow(self, study_id: str, run) -> None:
         self._runs[study_id] = run
@@ -468,7 +476,8 @@ class StudyService:
         try:
             while True:
                 done, _ = await asyncio.wait({outcome}, timeout=self.settings.progress_interval)
-                status = await self._report_progress(study_id)
+                # the summary waits for the design: once it resolved, the design has ended
+                status = await self._report_progress(study_id, designed=run.design_ended or bool(done))
                 if done:
                     break
                 ended = status is not None and (status.summarised or status.status in TERMINAL_STORE)
@@ -569,8 +578,14 @@ class StudyService:
                                                             "submitted")
                 await self._recover(self._current(record))
 
-    async def _report_progress(self, study_id: str):
-        """Feed the store's progress to the machine; return the store's status (None if unreadable)."""
+    async def _report_progress(self, study_id: str, designed: bool):
+        """Feed the store's progress to the machine; return the store's status (None if unreadable).
+
+        ``designed``: the run's design task has ended (:attr:`workers.graph.StudyRun.design_ended`).
+        Until then its start is not fed (no ``running`` is persisted) and no stage is recorded: the
+        design task writes the root attributes itself, and its last write (the re-consolidation)
+        would put back what it read before ours, so the store would keep ``queued`` while the
+        registry says ``running``."""
         try:
             status = await asyncio.to_thread(runner.study_status, self.store_dir, study_id)
         except Exception:  # noqa: BLE001 - progress is best effort; the outcome is not
@@ -578,9 +593,11 @@ class StudyService:
             return None
         state = self._states.get(study_id)
         total = status.total or (state.total if state else 0)
-        started = status.started_at if status.design_complete else None
+        started = status.started_at if status.design_complete and designed else None
         await self._apply(study_id, Progressed(status.done, total, started))
         await self._set_stage(study_id, *describe_stage(status))
+        if not designed:
+            return status
         try:  # the stage and its message in the root attributes, for every reader of the store
             await asyncio.to_thread(runner.record_stage, self.store_dir, study_id, status)
         except Exception:  # noqa: BLE001 - best effort, like the progress itself

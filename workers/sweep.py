@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from workers import graph, lifecycle, runner, store
+from workers import graph, labels, lifecycle, runner, store
 from workers.location import store_location
 from workers.study_spec import StudySpec, response_units, sweep_field_units, validate_spec
 
@@ -315,8 +315,7 @@ async def run_async(client, store_dir: str | Path, study_id: str, handle: AsyncS
             while True:
                 finished, _ = await asyncio.wait({final}, timeout=interval)
                 # the design task writes the root attributes until it ends: the driver writes them only after
-                designed = all(future.done() for future in run.stages.get("design", []))
-                status = await asyncio.to_thread(_follow_child, driver, where, child, designed)
+                status = await asyncio.to_thread(_follow_child, driver, where, child, run.design_ended)
                 points[k] = _points(status, totals[k])
                 if started_at is None and status.design_complete and status.started_at:
                     started_at = status.started_at
@@ -353,9 +352,9 @@ async def _result(future):
 
 
 def _follow_child(driver: runner.Driver, where: Path, child: str, designed: bool) -> runner.StudyStatus:
-    """The running child's status; once its design task has ended (``designed``: it writes the root
-    attributes until then, and a write of ours in between would be lost), its progress fed to its
-    driver and its stage recorded (as the REST service's watcher does for an ordinary study)."""
+    """The running child's status; once its design task has ended (``designed``:
+    :attr:`graph.StudyRun.design_ended`), its progress fed to its driver and its stage recorded (as
+    the REST service's watcher does for an ordinary study)."""
     status = runner.study_status(where, child)
     if designed and status.design_complete:
         driver.catch_up()
@@ -374,6 +373,26 @@ def _child_stage(status: runner.StudyStatus) -> tuple[str, str]:
         return "analysis", f"analysis: {runner.stage_names(open_stages)} " + ", ".join(
             f"{d}/{n}" for d, n in open_stages.values())
     return "summary", "writing its summary"
+
+
+def stored_progress(store_dir: str | Path, study_id: str) -> tuple[int, int, str | None]:
+    """(points simulated over every value, their total, when the first value's design started), read
+    from the children's stores as :func:`run_async` counts them (a value's planned points until its
+    design has run): the progress of a sweep the REST service did not run (its registry import)."""
+    path = store.existing_study_path(store_dir, study_id)
+    done = total = 0
+    started_at = None
+    for k, planned in enumerate(_value_totals(runner.read_spec(store_dir, study_id))):
+        try:
+            status = runner.study_status(children_dir(path), child_id(study_id, k))
+        except store.StudyNotFound:
+            total += planned
+            continue
+        value_done, value_total = _points(status, planned)
+        done, total = done + value_done, total + value_total
+        if started_at is None and status.design_complete and status.started_at:
+            started_at = status.started_at
+    return done, total, started_at
 
 
 def value_statuses(store_dir: str | Path, study_id: str, spec: StudySpec | None = None) -> dict[str, Any]:
@@ -459,6 +478,7 @@ def gather(store_dir: str | Path, study_id: str) -> dict[str, Any]:
         "response": ("response", np.array(responses, dtype=object), {"units": "1", "long_name": "response as requested"}),
         "response_units": ("response", np.array(response_units_list, dtype=object),
                            {"units": "1", "long_name": "unit of the response"}),
+        **_snapped_coordinates(children_dir(path), entries, responses),
     }
     if limit_names:
         data["exceedance_probability"] = (("sweep", "limit"), limits[..., 0], {
@@ -488,6 +508,23 @@ def gather(store_dir: str | Path, study_id: str) -> dict[str, Any]:
                                             "standard_error": number(limits[e["k"], j, 1])}
                                      for j, name in enumerate(limit_names)}}
                          for e in entries]}
+
+
+def _snapped_coordinates(children_store: Path, entries: list[dict[str, Any]], responses: list[str]) -> dict[str, tuple]:
+    """``snapped_response`` and ``x`` along (``sweep``, ``response``): the pad or mid-bay each value's
+    model selected for each requested response and its x [m] (:func:`labels.name_coordinates` of each
+    value's names; a sweep of the track's geometry, e.g. ``track.sleeper_spacing``, selects other
+    pads per value). A value whose design has not run has ``""`` and NaN."""
+    snapped = np.full((len(entries), len(responses)), "", dtype=object)
+    x = np.full((len(entries), len(responses)), np.nan)
+    attrs = labels.name_coordinates("response", [], [])      # the coordinates' attributes (the same for any names)
+    for k, entry in enumerate(entries):
+        names = runner.response_names(children_store, entry["id"]) if "complete" in entry else {}
+        if all(r in names for r in responses):
+            coords = labels.name_coordinates("response", responses, [names[r] for r in responses])
+            snapped[k], x[k] = coords["snapped_response"][1], coords["x"][1]
+    dims = ("sweep", "response")
+    return {"snapped_response": (dims, snapped, attrs["snapped_response"][2]), "x": (dims, x, attrs["x"][2])}
 
 
 def _sweep_coordinate(values: list) -> np.ndarray:
