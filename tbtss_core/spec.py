@@ -526,7 +526,7 @@ class Solver3DSpec(SolverSpec):
 
     @model_validator(mode="after")
     def _window_holds_its_layers(self) -> Solver3DSpec:
-        problems = [((name,), f"must exceed track_window_layer + 6 m = {self.track_window_layer + 6:g} m (the "
+        problems: list[tuple[tuple[str | int, ...], str]] = [((name,), f"must exceed track_window_layer + 6 m = {self.track_window_layer + 6:g} m (the "
                               "window's absorbing layer and its fixed end must stay clear of the wheels)")
                     for name in ("track_window_ahead", "track_window_behind")
                     if self.track_window and getattr(self, name) < self.track_window_layer + 6.0]
