@@ -330,7 +330,7 @@ def vertical_step(spec: dict, pairs: int = 9) -> dict:
     for model in models:
         simulate(model)  # compile / warm the caches
     factor = initial_state(models[0]).factor
-    rhs = np.asarray(np.random.default_rng(0).standard_normal(models[0].track.n_dof), dtype=float)
+    rhs: np.ndarray = np.random.default_rng(0).standard_normal(size=(int(models[0].track.n_dof),))
     reps = min(models[0].n_steps, 2000)
 
     def floor() -> float:
