@@ -13,7 +13,7 @@ structs — each field is read by name, none by position):
 
 A step of either model runs, by name: the predictors (:func:`predict_track`,
 :func:`predict_vehicle`), the model's contact influence and Newton, the corrections
-(:func:`add_window`, :func:`finish_step`), :func:`check_displacements`, and the recording
+(:func:`add_window`, :func:`finish_vehicle`), :func:`check_displacements`, and the recording
 (:func:`record`, :func:`accumulate_energy`).
 """
 
@@ -328,12 +328,11 @@ def predict_vehicle(scheme, vehicle, state, uvp, vvp, rhs_v):
 
 
 @step_piece
-def finish_step(scheme, vehicle, state, up, vp, uvp, vvp, av_new, mat_new, work_v):
-    """Correctors of both subsystems and the recursion of e_n (``mat_new`` = M_t a_{n+1} if generalised)."""
-    correct(scheme, up, vp, state.at, state.ut, state.vt)
+def finish_vehicle(scheme, vehicle, state, uvp, vvp, av_new, work_v):
+    """The vehicle's correctors, its recursion of e_n if generalised, and a_{n+1} stored (both models'
+    track parts are their own: they run over their own rows)."""
     correct(scheme, uvp, vvp, av_new, state.uv, state.vv)
-    if scheme.generalised:
-        carry_balance(scheme, mat_new, state.et, state.mat)
+    if scheme.generalised:  # the vehicle keeps the recursion of e_n (tens of DOFs)
         for k in range(work_v.shape[0]):
             work_v[k] = 0.0
         matvec_add(vehicle.m_ptr, vehicle.m_idx, vehicle.m_val, av_new, work_v, 1.0)

@@ -49,10 +49,10 @@ from tbtss_core.dynamics.kernel import (
     beam_forces,
     beam_mass_times,
     dot,
+    finish_vehicle,
     hermite,
     hertz_potential,
     keep_largest,
-    matvec_add,
     newton_failed,
     newton_verdict,
     predict_vehicle,
@@ -61,7 +61,7 @@ from tbtss_core.dynamics.kernel import (
     store_energy,
     window_dot,
 )
-from tbtss_core.dynamics.scheme import carry_balance, correct
+from tbtss_core.dynamics.scheme import correct
 from tbtss_core.model.contact import hertz_force_and_slope
 
 
@@ -515,14 +515,7 @@ def _correct(scheme, track, vehicle, vsolve, wheels, state, w):
                 w.av_new[vsolve.g_idx[q]] += fj * vsolve.g_val[q]
     if scheme.alpha_m != 0.0:
         mass_times(track.node_w, track.rail_m, track.lm_dofs, track.lm_values, state.at, state.mat)
-    correct(scheme, w.uvp, w.vvp, w.av_new, state.uv, state.vv)
-    if scheme.generalised:  # the vehicle keeps the recursion of e_n (tens of DOFs)
-        for k in range(w.work_v.shape[0]):
-            w.work_v[k] = 0.0
-        matvec_add(vehicle.m_ptr, vehicle.m_idx, vehicle.m_val, w.av_new, w.work_v, 1.0)
-        carry_balance(scheme, w.work_v, state.ev, state.mav)
-    for k in range(w.av_new.shape[0]):
-        state.av[k] = w.av_new[k]
+    finish_vehicle(scheme, vehicle, state, w.uvp, w.vvp, w.av_new, w.work_v)
 
 
 @step_piece

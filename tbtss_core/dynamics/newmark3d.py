@@ -42,10 +42,10 @@ from tbtss_core.dynamics.kernel import (
     beam_forces,
     beam_mass_times,
     dot,
+    finish_vehicle,
     hermite,
     hertz_potential,
     keep_largest,
-    matvec_add,
     newton_failed,
     newton_verdict,
     predict_vehicle,
@@ -1175,7 +1175,7 @@ def _correct_3d(scheme, track, vehicle, cars, wheels, state, w):
 
 @step_piece
 def _finish_3d(scheme, track, vehicle, state, lo, hi, w):
-    """``kernel.finish_step`` on the window's rows: the correctors and the recursion of e_n (track, vehicle)."""
+    """The correctors and the recursion of e_n on the window's rows; the vehicle's by ``kernel.finish_vehicle``."""
     t = track
     if scheme.generalised:
         for s in range(3):
@@ -1194,15 +1194,7 @@ def _finish_3d(scheme, track, vehicle, state, lo, hi, w):
         correct(scheme, w.up[a:b], w.vp[a:b], state.at[a:b], state.ut[a:b], state.vt[a:b])
         if scheme.generalised:
             carry_balance(scheme, w.work_t[a:b], state.et[a:b], state.mat[a:b])
-    # the vehicle's part as in kernel.finish_step
-    correct(scheme, w.uvp, w.vvp, w.av_new, state.uv, state.vv)
-    if scheme.generalised:
-        for k in range(w.work_v.shape[0]):
-            w.work_v[k] = 0.0
-        matvec_add(vehicle.m_ptr, vehicle.m_idx, vehicle.m_val, w.av_new, w.work_v, 1.0)
-        carry_balance(scheme, w.work_v, state.ev, state.mav)
-    for k in range(w.av_new.shape[0]):
-        state.av[k] = w.av_new[k]
+    finish_vehicle(scheme, vehicle, state, w.uvp, w.vvp, w.av_new, w.work_v)
 
 
 @step_piece
