@@ -54,16 +54,19 @@ def _reduced_pair() -> tuple[dict, dict]:
     return data, three_d
 
 
-@pytest.fixture(scope="module")
-def pair(tmp_path_factory, dask_client):
-    store_dir = tmp_path_factory.mktemp("model-comparison")
+def _run(specs, store_dir, client) -> list[Study]:
     opened = []
-    for data in _reduced_pair():
+    for data in specs:
         study_id = runner.create_study(data, store_dir)
-        summary = runner.wait(runner.submit(dask_client, store_dir, study_id), None, store_dir)
+        summary = runner.wait(runner.submit(client, store_dir, study_id), None, store_dir)
         assert summary["status"] == "completed", summary
         opened.append(Study.open(store_dir, study_id))
     return opened
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory, dask_client):
+    return _run(_reduced_pair(), tmp_path_factory.mktemp("model-comparison"), dask_client)
 
 
 def test_the_figures_are_the_stored_deltas_under_vertical_names_and_survive_json(pair):
@@ -129,13 +132,7 @@ def _reduced_case_pair() -> tuple[dict, dict]:
 @pytest.fixture(scope="module")
 def case_pair(tmp_path_factory, dask_client):
     store_dir = tmp_path_factory.mktemp("case-by-model")
-    opened = []
-    for data in _reduced_case_pair():
-        study_id = runner.create_study(data, store_dir)
-        summary = runner.wait(runner.submit(dask_client, store_dir, study_id), None, store_dir)
-        assert summary["status"] == "completed", summary
-        opened.append(Study.open(store_dir, study_id))
-    return store_dir, opened
+    return store_dir, _run(_reduced_case_pair(), store_dir, dask_client)
 
 
 def test_the_case_study_on_both_models_over_the_same_first_points(case_pair, tmp_path):

@@ -105,9 +105,6 @@ def model_figures(study: Study, levels: list[int] | None = None) -> dict[str, An
         sens = _at_levels(sens, levels)
     three_d = study.spec.model == "3d"
     comparable = _as_vertical(sens) if three_d else sens
-    reference_peaks = {requested: float(entry[0, sens["reference"] - 1]) for requested, entry in (
-        (requested, sens["windowed"][requested]["peak"] if requested in sens["windowed"] else sens["peak"][:, :, r])
-        for r, requested in enumerate(sens["responses"]))}
     responses: dict[str, Any] = {}
     for r, requested in enumerate(sens["responses"]):
         name = vertical_equivalent(requested) if three_d else requested
@@ -117,7 +114,7 @@ def model_figures(study: Study, levels: list[int] | None = None) -> dict[str, An
         responses[requested] = {
             "vertical_name": name,
             "window_s": list(windowed["window"]) if windowed is not None else None,
-            "reference_peak": reference_peaks[requested],
+            "reference_peak": float(peak[0, sens["reference"] - 1]),   # every factor's reference run is one run
             "peak": np.asarray(peak).tolist(),
             "delta_percent": np.asarray(delta).tolist(),
         }

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from scripts.paper.analyses import factor_ranking
+from scripts.paper.case_text import CASE_QUANTITIES
 from scripts.paper.markdown import markdown_table, percent_text
 from scripts.paper.paper_values import PAPER_CASE, PAPER_DAMPING_DELTA_LIMIT, PAPER_KS_DELTA, PAPER_MODEL, paper_at_peak
 from scripts.paper.verdicts import Row
@@ -16,11 +18,6 @@ TITLE = "## 9. The sensitivity study on the paper's 3D model"
 
 def _by_vertical_name(model: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return {entry["vertical_name"]: entry for entry in model["responses"].values() if entry["vertical_name"]}
-
-
-def _ranking(delta: np.ndarray, factors: list[str]) -> str:
-    spread = np.nanmax(np.abs(delta), axis=1)
-    return " > ".join(factors[i] for i in np.argsort(-spread))
 
 
 def _model_verdict(paper: float, three_d: float, vertical: float) -> str:
@@ -93,13 +90,13 @@ def model_comparison_section(figures: dict[str, Any]) -> list[str]:
             where = f", over {entry['window_s'][0]:.2f}–{entry['window_s'][1]:.2f} s" if entry["window_s"] else ""
             rows.append([f"`{name}`{where}", label, *[f"{delta[f, 0]:+.3g} / {delta[f, -1]:+.3g}"
                                                       for f in range(len(factors))],
-                         _ranking(delta, factors), f"{entry['reference_peak']:.4g}"])
+                         " > ".join(factor_ranking(delta, factors)), f"{entry['reference_peak']:.4g}"])
     for requested, entry in three_d["responses"].items():
         if entry["vertical_name"] is None:
             delta = np.asarray(entry["delta_percent"], dtype=float)
             rows.append([f"`{requested}`", "3D", *[f"{delta[f, 0]:+.3g} / {delta[f, -1]:+.3g}"
                                                    for f in range(len(factors))],
-                         _ranking(delta, factors), f"{entry['reference_peak']:.4g}"])
+                         " > ".join(factor_ranking(delta, factors)), f"{entry['reference_peak']:.4g}"])
     lines += [f"Δ [%] (Eq. 25) at the lowest and highest level against {reference}; the car body "
               "over car 1's own passage of the zone, the track over the whole run; peaks in SI units (m, m/s²):",
               ""] + markdown_table(header, rows)
@@ -137,8 +134,7 @@ def model_comparison_section(figures: dict[str, Any]) -> list[str]:
 CASE_TITLE = "## 10. The case study on the paper's 3D model"
 
 #: (key of ``bounds_at_peak``, label, in percent of |mean|) of the case-study table.
-_CASE_QUANTITIES = (("magnitude", "\\|mean\\|", False), ("outer", "\\|outer bound\\|", False),
-                    ("inner", "\\|inner bound\\|", False), ("spread", "upper − lower", False),
+_CASE_QUANTITIES = (*((key, label, False) for key, label in CASE_QUANTITIES),
                     ("up_percent", "outer bound beyond \\|mean\\| [% of \\|mean\\|]", True),
                     ("down_percent", "inner bound short of \\|mean\\| [% of \\|mean\\|]", True))
 
