@@ -39,9 +39,16 @@ def _kernel(case, n, **kwargs):
 
 @pytest.fixture(scope="module")
 def l1_by_n(references):
-    """Worst L1 over the reported times of the kernel density, per case and number of points."""
-    return {case: {n: [cases.l1_distance(_kernel(case, n)[0], reference) for reference in references[case]]
-                   for n in (50, 100, 200, 400, 800)} for case in ("oscillator", "step")}
+    """L1 at each reported time of the kernel density, per case and number of points (one solve per
+    case and number of points: the solve inside the list over the times made 200 solves of 10, 100 s
+    of the suite's time)."""
+    out = {}
+    for case in ("oscillator", "step"):
+        out[case] = {}
+        for n in (50, 100, 200, 400, 800):
+            density = _kernel(case, n)[0]
+            out[case][n] = [cases.l1_distance(density, reference) for reference in references[case]]
+    return out
 
 
 @pytest.fixture(scope="module")
