@@ -2,16 +2,18 @@
 ``python -m tests.compile_ahead`` (started by ``tests/conftest.py`` for a run of the whole suite).
 
 A clean clone compiles every numba kernel from nothing, and each compile runs on one core inside
-the test that first calls the kernel (the 3D step: 722 s of ``test_core_3d_simulate``'s 734 s at
-load ~14, ~80 s on an idle machine), while the other core of a 2-core machine mostly waits. This
-process compiles them into the session's ``NUMBA_CACHE_DIR`` meanwhile (niced, so that it yields to the tests on a busy machine): a test that
-comes later loads them. Nothing here is checked; a kernel that is not ready in time is compiled
-by the test as before (numba writes each cache file whole, so two processes compiling one kernel
-do no harm). The vertical kernels are not compiled here: the second test module needs them. The
-probability kernels (GDEE, kernel density) are left to their tests for now: with them compiled here
-(2026-12-17), ``test_probability_density``'s ``l1_by_n`` fixture once ran past the 900 s timeout at
-load 20-27 and a 400-point kernel density took 43 s against 17 s minutes later, not yet explained
-(load, most likely; one cached signature in both).
+the test that first calls the kernel, while the other core of a 2-core machine mostly waits. This
+process compiles the 3D step and its loop into the session's ``NUMBA_CACHE_DIR`` (niced, so that it
+yields to the tests of its session) while the first module compiles the vertical kernels; the
+``test_core_3d_*`` modules wait for it to end (``tests/conftest.py``, ``pytest_runtest_setup``)
+instead of compiling the same kernels beside it, which is what they did until 2026-12-17: the 3D
+step was compiled twice at once, 181 s inside ``test_core_3d_simulate`` and 291 s here (load 2-3).
+Nothing here is checked; a kernel that is not ready (this process failed, or the wait ran out)
+is compiled by the test as before (numba writes each cache file whole, so two processes compiling
+one kernel do no harm). The vertical kernels are not compiled here: the second test module needs
+them. The probability kernels are left to their tests: they compile in ~10-20 s, and
+``test_probability_density``'s slow ``l1_by_n`` fixture, once blamed on compiling them here, was
+solving each kernel density 20 times over (fixed).
 """
 
 from __future__ import annotations

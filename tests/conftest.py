@@ -22,14 +22,42 @@ import sys  # noqa: E402
 import pytest  # noqa: E402
 
 #: A run of at least this many tests (the default suite is ~870) compiles the later modules' kernels
-#: ahead in a second process (``tests/compile_ahead.py``); ``TBTSS_TEST_COMPILE_AHEAD=0`` turns it off.
+#: ahead in a second process (``tests/compile_ahead.py``); ``TBTSS_TEST_COMPILE_AHEAD=0`` turns it off,
+#: ``=1`` on for a run of any size.
 COMPILE_AHEAD_MIN_TESTS = 300
 _compile_ahead: list[subprocess.Popen] = []
 
 
+def _compile_ahead_wanted(config, n_tests: int) -> bool:
+    wanted = os.environ.get("TBTSS_TEST_COMPILE_AHEAD")
+    if wanted == "0" or config.option.collectonly:
+        return False
+    return n_tests >= COMPILE_AHEAD_MIN_TESTS or wanted == "1"
+
+
+#: Tests that run the 3D model early in the suite (``test_core_*`` with "3d" in the node id) wait for
+#: the compile-ahead to end instead of compiling the same kernels beside it: a clean-clone run of
+#: 2026-12-17 (load 2-3) compiled the 3D step twice at once, 181 s inside ``test_core_3d_simulate``
+#: and 291 s in the compile-ahead.
+COMPILE_AHEAD_USERS = "test_core_"
+#: The longest wait (s), well inside the tests' 900 s timeout: past it the test compiles for itself.
+COMPILE_AHEAD_WAIT = 700.0
+#: With the compile-ahead on, the ``test_core_3d_*`` modules run just before this module instead of
+#: after ``test_comfort_*``: the vertical core modules (~1 min) run meanwhile, instead of a wait.
+THREE_D_BEFORE = "test_layering.py"
+
+
+def pytest_collection_modifyitems(session, config, items):
+    if not _compile_ahead_wanted(config, len(items)):
+        return
+    three_d = [item for item in items if item.path.name.startswith("test_core_3d_")]
+    rest = [item for item in items if not item.path.name.startswith("test_core_3d_")]
+    at = next((k for k, item in enumerate(rest) if item.path.name >= THREE_D_BEFORE), len(rest))
+    items[:] = rest[:at] + three_d + rest[at:]
+
+
 def pytest_collection_finish(session):
-    if (len(session.items) < COMPILE_AHEAD_MIN_TESTS or session.config.option.collectonly
-            or os.environ.get("TBTSS_TEST_COMPILE_AHEAD") == "0"):
+    if not _compile_ahead_wanted(session.config, len(session.items)):
         return
     root = Path(__file__).resolve().parent.parent
     log = Path(os.environ["NUMBA_CACHE_DIR"]) / "compile-ahead.log"
@@ -38,6 +66,17 @@ def pytest_collection_finish(session):
         _compile_ahead.append(subprocess.Popen(
             [sys.executable, "-m", "tests.compile_ahead"], cwd=root, stdout=out, stderr=subprocess.STDOUT,
             env={**os.environ, "PYTHONPATH": str(root)}, preexec_fn=lambda: os.nice(10)))
+
+
+def pytest_runtest_setup(item):
+    if not _compile_ahead or not item.path.name.startswith(COMPILE_AHEAD_USERS) or "3d" not in item.nodeid.lower():
+        return
+    process = _compile_ahead[0]
+    if process.poll() is None:
+        try:   # nothing else of this session runs meanwhile: the niced process has the session's share
+            process.wait(timeout=COMPILE_AHEAD_WAIT)
+        except subprocess.TimeoutExpired:
+            pass
 
 
 def pytest_unconfigure(config):
