@@ -5,8 +5,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    # compiled kernels: built into the image below, shared by every process of a container
-    NUMBA_CACHE_DIR=/opt/tbtss/numba-cache \
+    # compiled kernels: built into the image below, shared by every process of a container; every
+    # process uses /opt/tbtss/numba-cache/<hash of the core's sources> (tbtss_core/numba_cache.py)
     TBTSS_NUMBA_CACHE_DIR=/opt/tbtss/numba-cache \
     # one single-threaded worker process per core: no thread pools inside a worker
     NUMBA_NUM_THREADS=1 \
@@ -26,7 +26,9 @@ COPY service ./service
 
 RUN pip install -c constraints.txt ".[service]" \
     && mkdir -p /opt/tbtss/numba-cache /data/studies /run/tbtss \
-    && python -m workers.warmup \
+    # from outside the source tree: numba files a kernel under its source's folder, and the
+    # containers import the installed package, not /opt/tbtss/src
+    && (cd / && python -m workers.warmup) \
     && useradd --create-home --uid 1000 tbtss \
     && chown -R tbtss:tbtss /opt/tbtss/numba-cache /data /run/tbtss
 

@@ -8,9 +8,11 @@ The package's names (``build_model``, ``simulate``, ...) are loaded on first use
 that ``import tbtss_core.spec`` — what validating a spec needs — never imports numba or the
 compiled time loop (``tbtss validate`` and ``tbtss examples`` answer in well under 2 s).
 
-Importing the package also points numba's kernel cache outside the source tree when nobody chose
-a place (:mod:`tbtss_core.numba_cache`): a process that compiles a ``cache=True`` kernel before a
-worker preload or a test set ``NUMBA_CACHE_DIR`` would otherwise write into ``__pycache__``.
+Importing the package also points numba's kernel cache at its folder (:mod:`tbtss_core.numba_cache`:
+outside the source tree, one per state of the core's sources): a process that compiles a
+``cache=True`` kernel before a worker preload set ``NUMBA_CACHE_DIR`` would otherwise write into
+``__pycache__``, and a folder shared across edits or upgrades would serve callers compiled with old
+callees.
 """
 
 from importlib import import_module

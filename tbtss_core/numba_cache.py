@@ -1,14 +1,24 @@
-"""Where numba keeps the compiled kernels: one writable folder outside the source tree.
+"""Where numba keeps the compiled kernels: one writable folder outside the source tree, per source state.
 
 numba writes a ``cache=True`` kernel next to its source (``tbtss_core/**/__pycache__``) unless
 ``NUMBA_CACHE_DIR`` is set; an installation may be read-only or shared, and a kernel cached there
 by one process (a scheduler unpickling a task graph, a client, a notebook) is invisible to workers
-that use another folder. The folder is ``TBTSS_NUMBA_CACHE_DIR``, else an already set
-``NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba/<stamp>``, with ``<stamp>`` a hash of the core's
-sources (:func:`source_stamp`: numba alone would keep serving a caller compiled with an old callee). :func:`apply_default` (run when
-``tbtss_core`` is imported) sets ``NUMBA_CACHE_DIR`` to it when nobody has; the worker preload
-(``workers/preload.py``) sets the same folder for every worker. This module imports nothing but
-the standard library.
+that use another folder.
+
+numba invalidates a cached kernel only when its *own* file changes, but a compiled caller carries
+its callees' machine code: after an edit or an upgrade that changes only a callee's file, the
+caller's entry would still run the old callee. So the folder is always ``<root>/<stamp>``, with
+``<stamp>`` a hash of the core's sources (:func:`source_stamp`), and ``<root>`` the folder the
+operator gave: ``TBTSS_NUMBA_CACHE_DIR``, else an already set ``NUMBA_CACHE_DIR``, else
+``~/.cache/tbtss/numba``. A given folder whose own name is the stamp is taken as it is: it is the
+one a parent process chose and passed on (:func:`apply_default` puts the stamped folder into
+``NUMBA_CACHE_DIR``, which spawned workers inherit), so every process of one source state, a
+scheduler, its workers and their clients, agrees on one folder and a changed core compiles afresh
+into another. Old ``<stamp>`` folders may be deleted once no process of that version runs.
+
+:func:`apply_default` (run when ``tbtss_core`` is imported) sets ``NUMBA_CACHE_DIR`` to the folder
+and points an already imported numba at it; the worker preload (``workers/preload.py``) sets the
+same folder for every worker. This module imports nothing but the standard library.
 """
 
 from __future__ import annotations
@@ -39,37 +49,49 @@ def source_stamp() -> str:
 
 
 def default_numba_cache_dir() -> str:
-    """``TBTSS_NUMBA_CACHE_DIR``, else an already set ``NUMBA_CACHE_DIR`` (both as given), else
-    ``~/.cache/tbtss/numba/<stamp>`` with ``<stamp>`` = :func:`source_stamp`.
+    """The kernel folder of this source state: :func:`stamped` of ``TBTSS_NUMBA_CACHE_DIR``, else of an
+    already set ``NUMBA_CACHE_DIR``, else of ``~/.cache/tbtss/numba``.
 
-    A folder given explicitly is used as it is (several processes, a scheduler and its workers,
-    share it); whoever sets one and then edits or upgrades the core clears it.
+    The same environment and the same sources give the same folder in every process.
     """
     for name in ("TBTSS_NUMBA_CACHE_DIR", "NUMBA_CACHE_DIR"):
         if os.environ.get(name):
-            return os.environ[name]
-    return str(Path.home() / ".cache" / "tbtss" / "numba" / source_stamp())
+            return stamped(os.environ[name])
+    return stamped(str(Path.home() / ".cache" / "tbtss" / "numba"))
+
+
+def stamped(folder: str) -> str:
+    """``folder/<stamp>`` (:func:`source_stamp`), or ``folder`` itself when its name is the stamp already
+    (a folder this rule chose in a parent process and passed on: never nested twice)."""
+    stamp = source_stamp()
+    return folder if Path(folder).name == stamp else str(Path(folder) / stamp)
 
 
 def apply_default() -> str | None:
-    """Set ``NUMBA_CACHE_DIR`` to :func:`default_numba_cache_dir` if it is unset; return the folder.
+    """Set ``NUMBA_CACHE_DIR`` to :func:`default_numba_cache_dir`; return the folder.
 
-    Nothing changes when ``NUMBA_CACHE_DIR`` is already set, or when the folder cannot be created
-    (numba then falls back to its own choice). An already imported numba re-reads its configuration.
+    Nothing changes when the folder cannot be created (None is returned; numba keeps what it had).
+    An already imported numba is pointed at the folder too (it reads its environment once, at
+    import); kernels it compiled before keep the folder they had.
     """
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return os.environ["NUMBA_CACHE_DIR"]
     cache = default_numba_cache_dir()
-    try:
-        Path(cache).mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return None
-    os.environ["NUMBA_CACHE_DIR"] = cache
-    if "numba" in sys.modules:           # numba reads its environment once, at import
-        from numba.core import config
-
+    if os.environ.get("NUMBA_CACHE_DIR") != cache:
         try:
-            config.reload_config()
-        except (RuntimeError, ValueError):  # its threads already launched: the cache folder is still read
-            pass
+            Path(cache).mkdir(parents=True, exist_ok=True)
+        except OSError:
+            return None
+        os.environ["NUMBA_CACHE_DIR"] = cache
+    if "numba" in sys.modules:
+        point_numba_at(cache)
     return cache
+
+
+def point_numba_at(cache: str) -> None:
+    """Make an already imported numba cache new kernels in ``cache`` (its configuration re-read)."""
+    from numba.core import config
+
+    try:
+        config.reload_config()
+    except (RuntimeError, ValueError):  # its threads already launched (a changed thread count): not applied
+        pass
+    config.CACHE_DIR = cache            # whatever the re-read did: the folder holds

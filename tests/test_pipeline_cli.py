@@ -75,11 +75,15 @@ def test_run_quick_then_resume_it(tmp_path):
     # into it (the worker re-imports this CLI's main module, and with it numba, before the nanny's
     # environment applies; the cache dir must hold). The rest is copied from the session's cache
     # (tests/conftest.py) when it has them, so that the run does not compile every kernel a second time.
+    from tbtss_core.numba_cache import stamped
+
     cache = tmp_path / "numba-cache"
-    session_cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    session_cache = Path(stamped(os.environ["NUMBA_CACHE_DIR"]))
     if session_cache.is_dir():
         try:   # (numba writes "<file>.tmp.<id>" and renames it: a file may go while it is copied)
-            shutil.copytree(session_cache, cache, ignore=shutil.ignore_patterns(RECOMPILED, "*.tmp.*"))
+            # into this source state's folder under the one given (tbtss_core/numba_cache.py)
+            shutil.copytree(session_cache, Path(stamped(str(cache))),
+                            ignore=shutil.ignore_patterns(RECOMPILED, "*.tmp.*"))
         except shutil.Error:
             pass   # what was not copied is compiled
     assert not list(cache.rglob(f"{RECOMPILED}.nbi"))

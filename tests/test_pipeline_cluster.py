@@ -46,8 +46,10 @@ def test_local_cluster_workers_and_a_taken_dashboard_port(tmp_path, monkeypatch)
         finally:
             cluster.close()
     assert len({f["pid"] for f in facts}) == 2              # separate processes
-    for fact in facts:
-        assert fact["NUMBA_CACHE_DIR"] == fact["numba_cache"] == str(tmp_path / "kernels")
+    from tbtss_core.numba_cache import source_stamp
+
+    for fact in facts:   # the folder of this source state under the one given (tbtss_core/numba_cache.py)
+        assert fact["NUMBA_CACHE_DIR"] == fact["numba_cache"] == str(tmp_path / "kernels" / source_stamp())
         assert fact["NUMBA_NUM_THREADS"] == fact["OMP_NUM_THREADS"] == fact["OPENBLAS_NUM_THREADS"] == "1"
         assert fact["numba_threads"] == 1
         assert fact["MALLOC_MMAP_THRESHOLD_"] == str(MMAP_THRESHOLD_BYTES) and fact["MALLOC_TRIM_THRESHOLD_"]

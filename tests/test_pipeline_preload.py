@@ -52,9 +52,12 @@ def bare_workers(tmp_path_factory):
     logs = tmp_path_factory.mktemp("bare-logs")
     home = tmp_path_factory.mktemp("home")
     # the kernels already compiled by this test session, so the workers need not compile again
-    cache = os.environ.get("NUMBA_CACHE_DIR") or str(ROOT / ".numba_cache")
+    from tbtss_core.numba_cache import stamped
+
+    given = os.environ.get("NUMBA_CACHE_DIR") or str(ROOT / ".numba_cache")
+    cache = stamped(given)
     env = {k: v for k, v in os.environ.items() if k not in BARE}
-    env.update(PYTHONPATH=str(ROOT), HOME=str(home), TBTSS_NUMBA_CACHE_DIR=cache)
+    env.update(PYTHONPATH=str(ROOT), HOME=str(home), TBTSS_NUMBA_CACHE_DIR=given)
     address = f"tcp://127.0.0.1:{free_port()}"
     commands = [
         [DASK, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1], "--no-dashboard"],
@@ -134,39 +137,86 @@ def test_a_process_that_imports_the_core_with_no_cache_folder_set_caches_outside
 
 
 @pytest.mark.parametrize("environment", [{}, {"NUMBA_CACHE_DIR": "/tmp/a"}, {"TBTSS_NUMBA_CACHE_DIR": "/tmp/b"},
-                                         {"NUMBA_CACHE_DIR": "/tmp/a", "TBTSS_NUMBA_CACHE_DIR": "/tmp/b"}])
+                                         {"NUMBA_CACHE_DIR": "/tmp/a", "TBTSS_NUMBA_CACHE_DIR": "/tmp/b"},
+                                         {"NUMBA_CACHE_DIR": "/tmp/a/<stamp>"}])
 def test_the_preload_and_the_core_choose_the_same_cache_folder(environment, monkeypatch):
     from tbtss_core import numba_cache
 
     for name in ("NUMBA_CACHE_DIR", "TBTSS_NUMBA_CACHE_DIR"):
         monkeypatch.delenv(name, raising=False)
     for name, value in environment.items():
-        monkeypatch.setenv(name, value)
+        monkeypatch.setenv(name, value.replace("<stamp>", numba_cache.source_stamp()))
     assert preload.default_numba_cache_dir() == numba_cache.default_numba_cache_dir()
+    assert preload.worker_environment()["NUMBA_CACHE_DIR"] == numba_cache.default_numba_cache_dir()
 
 
-def test_the_cache_folder_changes_with_any_core_source(tmp_path, monkeypatch):
-    """numba invalidates a cached caller only when its own file changes, not when a callee's does:
-    the folder carries a hash of every core source, so an edited callee compiles everything again."""
+#: Prints the kernel folder the rule of the ``numba_cache.py`` given as argv[1] chooses in this environment.
+_RULE = ("import importlib.util, sys\n"
+         "spec = importlib.util.spec_from_file_location('rule', sys.argv[1])\n"
+         "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)\n"
+         "print(m.default_numba_cache_dir())\n")
+
+
+def test_a_given_cache_folder_gets_a_folder_per_source_state(tmp_path):
+    """numba invalidates a cached caller only when its own file changes, not when a callee's does: the
+    kernel folder carries a hash of every core source, under the folder the operator gave as under
+    the default one, so an edited callee compiles everything again whoever chose the folder. A folder
+    this rule chose (inherited by a child process) is taken as it is: not stamped twice."""
     import shutil
 
     from tbtss_core import numba_cache
 
     core = tmp_path / "tbtss_core"
     shutil.copytree(Path(numba_cache.__file__).parent, core, ignore=shutil.ignore_patterns("__pycache__"))
-    code = ("import importlib.util, sys\n"
-            "spec = importlib.util.spec_from_file_location('rule', sys.argv[1])\n"
-            "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)\n"
-            "print(m.default_numba_cache_dir())\n")
-    env = {k: v for k, v in os.environ.items() if k not in BARE}
-    env.update(HOME=str(tmp_path))
+    given, numba_own, default = tmp_path / "given", tmp_path / "numba-own", tmp_path / ".cache" / "tbtss" / "numba"
+    bare = {k: v for k, v in os.environ.items() if k not in BARE}
+    roots = {default: {}, given: {"TBTSS_NUMBA_CACHE_DIR": str(given)}, numba_own: {"NUMBA_CACHE_DIR": str(numba_own)},
+             given / "both": {"TBTSS_NUMBA_CACHE_DIR": str(given / "both"), "NUMBA_CACHE_DIR": str(numba_own)}}
 
-    def folder() -> str:
-        return subprocess.run([sys.executable, "-c", code, str(core / "numba_cache.py")], env=env, text=True,
-                              capture_output=True, check=True, timeout=120).stdout.strip()
+    def folder(**env: str) -> Path:
+        return Path(subprocess.run([sys.executable, "-c", _RULE, str(core / "numba_cache.py")],
+                                   env={**bare, "HOME": str(tmp_path), **env}, text=True, capture_output=True,
+                                   check=True, timeout=120).stdout.strip())
 
-    first = folder()
-    assert first.startswith(str(tmp_path / ".cache" / "tbtss" / "numba") + os.sep) and first == folder()
+    first = {root: folder(**env) for root, env in roots.items()}
+    for root, chosen in first.items():
+        assert chosen.parent == root and len(chosen.name) == 12, (root, chosen)
+        assert folder(NUMBA_CACHE_DIR=str(chosen)) == chosen            # a child of a process that chose it
+        assert folder(**{**roots[root], "NUMBA_CACHE_DIR": str(chosen)}) == chosen   # its environment as given
+    assert len({chosen.name for chosen in first.values()}) == 1            # one stamp: the sources'
     callee = core / "dynamics" / "banded.py"
     callee.write_text(callee.read_text() + "\n# an edit\n")
-    assert folder() != first
+    for root, env in roots.items():
+        edited = folder(**env)
+        assert edited.parent == root and edited != first[root], (root, edited)
+        # a child that inherited the old version's folder but runs the edited core: a folder of its own
+        assert folder(NUMBA_CACHE_DIR=str(first[root])) == first[root] / edited.name
+
+
+def test_numba_imported_before_the_core_caches_into_the_stamped_folder(tmp_path):
+    """A process that imported numba (which read ``NUMBA_CACHE_DIR`` then) before the core: importing
+    ``tbtss_core`` moves numba to the stamped folder, where the core's kernels compiled at import are
+    cached, and a process it starts with its environment chooses the same folder."""
+    from tbtss_core.numba_cache import source_stamp
+
+    given = tmp_path / "given"
+    env = {k: v for k, v in os.environ.items() if k not in BARE}
+    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), NUMBA_CACHE_DIR=str(given))
+    code = ("import os, subprocess, sys\n"
+            "import numba\n"
+            "before = numba.config.CACHE_DIR\n"
+            "import tbtss_core.model.contact as contact\n"
+            "child = subprocess.run([sys.executable, '-c', 'import os, tbtss_core, numba; '\n"
+            "                        'print(os.environ[\"NUMBA_CACHE_DIR\"], numba.config.CACHE_DIR)'],\n"
+            "                       capture_output=True, text=True, check=True).stdout.split()\n"
+            "print(before, os.environ['NUMBA_CACHE_DIR'], numba.config.CACHE_DIR,\n"
+            "      contact.hertz_force_and_slope._cache._cache_path, *child)\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    before, environment, config, kernel, child_environment, child_config = done.stdout.split()
+    folder = str(given / source_stamp())
+    assert before == str(given)
+    assert environment == config == child_environment == child_config == folder
+    assert kernel.startswith(folder + os.sep)
+    assert any((given / source_stamp()).rglob("contact.hertz_force*.nbi"))

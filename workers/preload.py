@@ -7,11 +7,12 @@ Used by the local cluster of ``tbtss run`` / ``tbtss serve`` (``workers.cluster`
 
 What it sets, and why:
 
-- ``NUMBA_CACHE_DIR``: one writable directory outside the source tree (``TBTSS_NUMBA_CACHE_DIR``,
-  else an already set ``NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba`` with a hash of the core's
-  sources appended, so an edited or upgraded core never runs old kernels), so kernels compile once
-  per machine and never into the package's ``__pycache__`` (which may be read-only, or shared by
-  every user of an installation);
+- ``NUMBA_CACHE_DIR``: one writable directory outside the source tree, the core's rule
+  (:mod:`tbtss_core.numba_cache`): ``<root>/<hash of the core's sources>`` under the root given by
+  ``TBTSS_NUMBA_CACHE_DIR``, else by an already set ``NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba``,
+  so an edited or upgraded core never runs old kernels, kernels compile once per machine and source
+  state, and never into the package's ``__pycache__`` (which may be read-only, or shared by every
+  user of an installation);
 - ``NUMBA_NUM_THREADS``, ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` = 1:
   one single-threaded worker per core; threads would oversubscribe the cores;
 - ``MALLOC_MMAP_THRESHOLD_`` = 16 MiB: Dask sets ``MALLOC_TRIM_THRESHOLD_`` (to hand freed
@@ -105,15 +106,14 @@ def _mallopt() -> bool:
 
 
 def _numba_settings() -> dict[str, Any]:
-    """Make an already imported numba read the new environment (it reads it once, at import)."""
+    """Make an already imported numba read the new environment (it reads it once, at import): the
+    core's :func:`~tbtss_core.numba_cache.point_numba_at` (the thread count cannot change once numba's
+    threads launched; the cache folder always does)."""
     if "numba" not in sys.modules:
         return {"numba_imported_before": False}
     from numba.core import config
 
-    try:
-        config.reload_config()
-    except (RuntimeError, ValueError):  # threads already launched: the thread count cannot change
-        pass
+    _core_cache_rule().point_numba_at(os.environ["NUMBA_CACHE_DIR"])
     return {"numba_imported_before": True, "numba_cache_dir": config.CACHE_DIR}
 
 
