@@ -285,20 +285,15 @@ def step_breakdown(spec: dict, repeats: int = 3) -> dict:
 
 
 def loop_per_step(model) -> tuple[float, float]:
-    """CPU and wall seconds per step of the compiled loop alone: a run's chunks (``model.advance``)
+    """CPU and wall seconds per step of the compiled loop alone (``simulate.run_steps``): a run's chunks
     after its start (assembly, factor, static equilibrium), so that no set-up estimate is
     subtracted."""
-    from tbtss_core.dynamics.simulate import CHUNK_STEPS, _outputs
+    from tbtss_core.dynamics.simulate import run_steps, start_output
 
     run = model.start(None)
-    out = _outputs(model, run)
+    out = start_output(model, run)
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    step = 0
-    while step < model.n_steps:
-        end = min(step + CHUNK_STEPS, model.n_steps)
-        if model.advance(step, end, run, out) != 0:
-            raise RuntimeError(f"the benchmark run diverged at step {int(out.stats[2])}")
-        step = end
+    run_steps(model, run, out)          # SimulationDiverged if the benchmark run diverges
     return (time.process_time() - cpu0) / model.n_steps, (time.perf_counter() - wall0) / model.n_steps
 
 

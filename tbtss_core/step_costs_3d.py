@@ -95,12 +95,12 @@ def step_breakdown_3d(spec: dict, start_step: int = 10000, repeats: int = 2000) 
         at ``start_step``), ``track_system_dofs``, ``bandwidths``, ``windows``, ``load``.
     """
     from tbtss_core import SimulationSpec, build_model
-    from tbtss_core.dynamics.simulate import _outputs
+    from tbtss_core.dynamics.simulate import start_output
 
     load_before = os.getloadavg()
     model = build_model(SimulationSpec.model_validate(spec))
     run = model.start(None)
-    out = _outputs(model, run)
+    out = start_output(model, run)
     start_step = min(start_step, model.n_steps - repeats - 3)
     integrate(0, start_step, *run.arguments, run.state, out)
     scheme, controls, track, vehicle, cars, wheels = run.arguments

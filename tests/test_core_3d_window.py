@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from tbtss_core import SimulationSpec, build_model, simulate
 from tbtss_core.dynamics.loop import integrate
 from tbtss_core.dynamics.model3d import window_rows
-from tbtss_core.dynamics.simulate import _outputs
+from tbtss_core.dynamics.simulate import start_output
 
 SHORT = {"zone_sections": 1, "section_length": 10.0, "start_before_zone": 5.0, "end_after_zone": 0.0}
 
@@ -68,7 +68,7 @@ def test_a_window_over_the_whole_track_is_the_whole_track(runs):
 def _integrated(spec):
     model = build_model(spec)
     run = model.start(None)
-    out = _outputs(model, run)
+    out = start_output(model, run)
     assert integrate(0, model.n_steps, *run.arguments, run.state, out) == 0
     return model, run
 

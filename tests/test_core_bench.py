@@ -94,6 +94,33 @@ def test_vertical_step_pairs_newmark_and_hht_runs_beside_the_floor():
     json.dumps(fig)
 
 
+def test_the_loop_is_timed_through_the_run_drivers_public_steps():
+    """``loop_per_step`` runs the driver's public steps (``start_output``, ``run_steps``; the benchmark
+    imports no other module's private name), and they are ``simulate``'s loop: the same records."""
+    import ast
+    import inspect
+
+    from tbtss_core import simulate
+    from tbtss_core.dynamics.simulate import run_steps, start_output
+
+    imported = [(node.module, alias.name) for node in ast.walk(ast.parse(inspect.getsource(bench)))
+                if isinstance(node, ast.ImportFrom) for alias in node.names]
+    assert ("tbtss_core.dynamics.simulate", "run_steps") in imported
+    assert [(module, name) for module, name in imported if name.startswith("_")] == []
+    model = build_model({"train": "1M", "speed_kmh": 250.0, "irregularity": {"spectrum": "german-low", "seed": 3},
+                         "track": SHORT, "solver": BRIEF})
+    run = model.start(None)
+    out = start_output(model, run)
+    run_steps(model, run, out)
+    result = simulate(model)
+    assert np.abs(result.displacement).max() > 0
+    for stepped, simulated in ((out.u, result.displacement), (out.a, result.acceleration),
+                               (out.force[:, :, 0], result.wheel_rail_force)):
+        np.testing.assert_array_equal(stepped, simulated)
+    cpu, wall = bench.loop_per_step(model)
+    assert cpu > 0 and wall > 0
+
+
 def test_cases_are_registered_by_name_and_the_heavy_ones_run_only_when_named():
     assert {"verification-train", "eight-car-train", "verification-train-3d", "eight-car-train-3d",
             "one-car-benchmark", "step-breakdown", "step-breakdown-3d", "cost-growth", "vertical-step",

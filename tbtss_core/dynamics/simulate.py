@@ -6,6 +6,14 @@ or :class:`~tbtss_core.dynamics.model3d.Model3D`; both implement the
 its compiled loop in chunks of :data:`CHUNK_STEPS` (polling ``should_stop`` between them), and
 turns the recorded output, the energy balance and a failure into a ``SimulationResult`` or a
 ``SimulationDiverged`` — the same code for both models.
+
+Its two steps are public for code that times or inspects the compiled loop apart from the set-up
+(``tbtss_core.bench``, ``tbtss_core.step_costs_3d``): :func:`start_output` (the output arrays of a
+started run, t = 0 recorded) and :func:`run_steps` (the chunked loop to the end)::
+
+    run = model.start(fields)           # assembly, factorisation, static equilibrium
+    out = start_output(model, run)
+    run_steps(model, run, out)          # what simulate times as its loop
 """
 
 from __future__ import annotations
@@ -81,9 +89,34 @@ def simulate(model_or_spec, fields: Mapping[str, np.ndarray] | None = None, *,
     wall0 = _time.perf_counter()
     model = model_or_spec if isinstance(model_or_spec, (VerticalModel, Model3D)) else build_model(model_or_spec)
     run = model.start(fields)
-    out = _outputs(model, run)
-    dt = model.spec.solver.dt
+    out = start_output(model, run)
     loop0 = _time.perf_counter()
+    run_steps(model, run, out, should_stop=should_stop)
+    loop_seconds = _time.perf_counter() - loop0
+    return _result(model, run, out, {"wall_seconds": _time.perf_counter() - wall0, "loop_seconds": loop_seconds})
+
+
+def run_steps(model: Model, run: RunStart, out: Output, *, should_stop: Callable[[], bool] | None = None) -> None:
+    """Step a started run from t = 0 to its end: the compiled loop (``model.advance``) in chunks of
+    :data:`CHUNK_STEPS` steps, ``should_stop`` polled before each chunk.
+
+    Parameters
+    ----------
+    model : Model
+    run : RunStart
+        From ``model.start(fields)``; its state is advanced in place.
+    out : Output
+        From :func:`start_output`; every recorded row is written.
+    should_stop : callable, optional
+        Returning True raises :class:`SimulationCancelled`.
+
+    Raises
+    ------
+    SimulationDiverged
+        As :func:`simulate`.
+    SimulationCancelled
+    """
+    dt = model.spec.solver.dt
     step = 0
     while step < model.n_steps:
         if should_stop is not None and should_stop():
@@ -93,12 +126,24 @@ def simulate(model_or_spec, fields: Mapping[str, np.ndarray] | None = None, *,
         if status != OK:
             raise _diverged(model, status, int(out.stats[2]), int(out.stats[3]))
         step = end
-    loop_seconds = _time.perf_counter() - loop0
-    return _result(model, run, out, {"wall_seconds": _time.perf_counter() - wall0, "loop_seconds": loop_seconds})
 
 
-def _outputs(model: Model, run: RunStart) -> Output:
-    """The output arrays of a run, with row 0 (t = 0) recorded."""
+def start_output(model: Model, run: RunStart) -> Output:
+    """The output arrays of a started run, with row 0 (t = 0) recorded: what the compiled loop writes into.
+
+    Parameters
+    ----------
+    model : Model
+    run : RunStart
+        From ``model.start(fields)``.
+
+    Returns
+    -------
+    Output
+        ``u``, ``v``, ``a`` (n_out, n_records), ``force`` (n_out, n_wheels, force columns), ``energy``
+        (n_out, n_terms; one row if the run keeps no energy balance), ``stats`` (5,) int64; n_out =
+        n_steps // decimation + 1.
+    """
     n_out = model.n_steps // model.spec.decimation + 1
     n_rec, n_w = len(model.record_names), len(model.wheel_names)
     n_terms = len(model.energy_terms)
