@@ -31,25 +31,54 @@ def test_sweep_fields_are_validated_with_their_paths(small_study):
     assert [c["speed_kmh"] for c in children] == [200.0, 300.0] and all("sweep" not in c for c in children)
 
 
-def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsys):
+def test_a_sweep_runs_per_value_cancels_and_resumes(small_study, tmp_path, capsys, monkeypatch):
     data = small_study(sweep={"speed_kmh": [200.0, 300.0]}, limits=LIMITS)
     study_id = runner.create_study(data, tmp_path)
     path = store.study_path(tmp_path, study_id)
+    # the sweep's own status (its root, as `tbtss status` and other processes read it) as each value
+    # starts and ends: running while its values run, not queued until the end
+    seen = []
+    run_child = sweep._run_child_locally
+
+    def recorded(children_store, child):
+        seen.append(("start", runner.study_status(tmp_path, study_id).status))
+        return run_child(children_store, child)
+
+    monkeypatch.setattr(sweep, "_run_child_locally", recorded)
+
+    def ended(entry):
+        seen.append(("end", runner.study_status(tmp_path, study_id).status))
+        sweep.request_cancel(tmp_path, study_id)
 
     # cancel once the first value has ended: the second never starts, the sweep is cancelled
-    summary = sweep.run(tmp_path, study_id, progress=lambda entry: sweep.request_cancel(tmp_path, study_id))
+    assert runner.study_status(tmp_path, study_id).status == "queued"
+    summary = sweep.run(tmp_path, study_id, progress=ended)
     assert summary["status"] == "cancelled"
+    assert seen == [("start", "running"), ("end", "running")]
     entries = sweep.children(tmp_path, study_id)
     assert [e["status"] for e in entries] == ["completed", "queued"]
-    assert runner.study_status(tmp_path, study_id).status == "cancelled"
+    cancelled = runner.study_status(tmp_path, study_id)
+    assert cancelled.status == "cancelled" and cancelled.finished_at and cancelled.error == "cancelled"
+    first_start = runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).started_at
+    assert cancelled.started_at and cancelled.started_at <= first_start      # from taking up its first value
     first_finished = runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at
     # gathered at the cancel: the value that never ran has selected no pad yet
     rail = xr.open_zarr(path, group="sweep").sel(response="displacement:rail.z@x=10")
     assert str(rail.snapped_response.values[1]) == "" and np.isnan(rail.x.values[1]) and rail.x.values[0] > 0
 
     # resume: the completed value is skipped (its finish time unchanged), the other runs
-    summary = sweep.run(tmp_path, study_id)
+    seen.clear()
+    persisted = []
+    summary = sweep.run(tmp_path, study_id, progress=lambda entry: seen.append(
+        ("end", runner.study_status(tmp_path, study_id).status)), on_persist=persisted.append)
     assert summary["status"] == "completed", summary
+    assert seen == [("end", "running"), ("start", "running"), ("end", "running")]   # value 0 skipped, value 1 run
+    assert [str(s.status) for s in persisted][-1] == "completed" and "running" in [str(s.status) for s in persisted]
+    # the ended state (what `tbtss run` copies into a REST registry) counts every value's points
+    assert (persisted[-1].done, persisted[-1].total) == (2, 2), persisted[-1]
+    resumed = runner.study_status(tmp_path, study_id)
+    assert resumed.status == "completed" and resumed.error is None and resumed.finished_at > cancelled.finished_at
+    assert resumed.started_at == cancelled.started_at                         # a resumed sweep keeps its start
     assert [e["status"] for e in sweep.children(tmp_path, study_id)] == ["completed", "completed"]
     assert runner.study_status(*sweep.child_store(tmp_path, study_id, 0)).finished_at == first_finished
 

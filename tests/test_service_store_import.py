@@ -57,7 +57,8 @@ def test_a_sweep_run_by_the_cli_is_listed_with_each_values_status_after_the_api_
         assert row["status"] == "cancelled" and row["name"] == "swept"
         # the points of every value: the first value's one point simulated, the second's one planned
         assert row["progress"] == {"done": 1, "total": 2}, row
-        assert row["started_at"] == first_value.started_at
+        # the sweep's start as its CLI run recorded it: when it took up its first value
+        assert row["started_at"] == runner.study_status(tmp_path, study_id).started_at <= first_value.started_at
         study = http.get(f"/studies/{study_id}").json()
         assert study["sweep"]["statuses"] == ["completed", "queued"], study
         assert (study["sweep"]["n"], study["sweep"]["completed"], study["sweep"]["field"]) == (2, 1, "speed_kmh")

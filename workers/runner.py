@@ -333,14 +333,20 @@ class Driver:
     store_dir, study_id : the study.
     on_persist : callable, optional
         Called with each persisted state.
+    points : callable, optional
+        ``points() -> (done, total, started_at)``: where the study's progress is read (default: its
+        own store's points, :func:`study_status`); a sweep's are its values'
+        (:func:`workers.sweep.stored_progress`).
     """
 
     def __init__(self, store_dir: str | Path, study_id: str,
-                 on_persist: Callable[[lifecycle.StudyState], None] | None = None):
+                 on_persist: Callable[[lifecycle.StudyState], None] | None = None, *,
+                 points: Callable[[], tuple[int, int, str | None]] | None = None):
         self.path = store.existing_study_path(store_dir, study_id)
         attrs = store.read_attrs(self.path)
         self.state = lifecycle.state_from_attrs(study_id, attrs)
         self.on_persist = on_persist
+        self.points = points
         self.run: graph.StudyRun | None = None
         self._written = {k: str(attrs.get(k) or "") for k in lifecycle.STATE_ATTRS}
 
@@ -387,10 +393,15 @@ class Driver:
 
     def catch_up(self) -> None:
         """Feed the store's progress (points, the design's start time) to the machine."""
-        if self.state.active:
+        if not self.state.active:
+            return
+        if self.points is not None:
+            done, total, started_at = self.points()
+        else:
             status = study_status(self.path.parent, self.state.study_id)
-            self.apply(lifecycle.Progressed(status.done, status.total or self.state.total,
-                                            status.started_at if status.design_complete else None))
+            done, total = status.done, status.total or self.state.total
+            started_at = status.started_at if status.design_complete else None
+        self.apply(lifecycle.Progressed(done, total, started_at))
 
     def finish(self, summary: dict[str, Any]) -> dict[str, Any]:
         """The summary task returned: the machine decides the outcome; the summary with it."""

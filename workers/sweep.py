@@ -160,14 +160,18 @@ def run(store_dir: str | Path, study_id: str, *, client=None,
     ``point_progress`` is passed to each value's :func:`runner.wait` (its messages name the value).
     A completed child is not run again; the first child that ends cancelled or failed (or a
     :func:`request_cancel`) stops the sweep with that outcome; the ``sweep`` group is written from the
-    children there are.
+    children there are. The sweep's own state says ``running`` from here to its end (``started_at``:
+    now, or its first value's start in an earlier run), and counts the points of every value
+    (:func:`stored_progress`).
     """
     path = store.existing_study_path(store_dir, study_id)
     (children_dir(path) / _CANCEL_FILE).unlink(missing_ok=True)
-    driver = runner.Driver(store_dir, study_id, on_persist)
+    driver = runner.Driver(store_dir, study_id, on_persist, points=lambda: stored_progress(store_dir, study_id))
     driver.begin()
     driver.apply(lifecycle.Submitted(), stage="simulate", message="running the sweep's values one after another")
     ids = create_children(store_dir, study_id)
+    done, total, started_at = stored_progress(store_dir, study_id)
+    driver.apply(lifecycle.Progressed(done, total, started_at or store.utc_now()))     # running from here
     outcome, error = lifecycle.Status.COMPLETED, None
     try:
         for k, child in enumerate(ids):
@@ -183,6 +187,7 @@ def run(store_dir: str | Path, study_id: str, *, client=None,
                     label = value_label(field, values[k], k, len(values))
                     summary = runner.resume(child, children_dir(path), client=client, progress=None if
                                             point_progress is None else _prefixed(point_progress, label)).summary
+                driver.catch_up()
                 if summary["status"] != "completed":
                     outcome = lifecycle.Status(summary["status"])
                     error = f"sweep value {k}: {summary.get('error') or summary['status']}"
