@@ -98,8 +98,9 @@ class Api:
         if token:
             extra["TBTSS_API_TOKEN"] = token
         started = time.monotonic()
+        self._log_file = open(log, "w")   # closed by stop() and kill()
         self.process = subprocess.Popen(args, env=environment(**extra), cwd=store.parent,
-                                        stdout=subprocess.DEVNULL, stderr=open(log, "w"))
+                                        stdout=subprocess.DEVNULL, stderr=self._log_file)
         Api.started.append(self)
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.http = httpx.Client(base_url=self.url, timeout=300, headers=headers)   # a loaded 2-core machine
@@ -148,12 +149,14 @@ class Api:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+        self._log_file.close()
         return self.process.returncode in (0, -signal.SIGTERM) and "tbtss service stopped" in self.log()
 
     def kill(self) -> None:
         self.http.close()
         self.process.send_signal(signal.SIGKILL)
         self.process.wait(timeout=10)
+        self._log_file.close()
 
     def wait_for(self, study_id: str, statuses: tuple[str, ...] = ("completed", "failed", "cancelled"),
                  timeout: float = 180, until=None) -> dict:

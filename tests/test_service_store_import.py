@@ -3,13 +3,28 @@ once it starts on their store: finished ones are imported into its registry. A s
 no design (its values do), so it needs its own rule: it is imported once its driver recorded its end,
 with the points of every value, and each value's status read from its child as for any sweep.
 
-The app is the real one (``create_app`` and its lifespan) on a scheduler without workers: listing
-runs nothing on the cluster.
+The service is the real one (``tbtss serve`` on the store, an httpx client to it, as the other
+service tests run it) on a scheduler without workers: listing runs nothing on the cluster.
 """
+
+import contextlib
 
 import pytest
 
 from workers import runner, sweep
+
+
+@contextlib.contextmanager
+def served(store_dir, scheduler: str, name: str):
+    """``tbtss serve`` on ``store_dir`` (its registry is made or opened at the start), an httpx client
+    to it; the service stopped gracefully at the end."""
+    from tests.test_service_api import Api
+
+    server = Api(store_dir, store_dir.parent / f"{name}-api.log", scheduler)
+    try:
+        yield server.http
+    finally:
+        assert server.stop(), server.log()
 
 
 @pytest.fixture
@@ -25,11 +40,6 @@ def scheduler():
 
 def test_a_sweep_run_by_the_cli_is_listed_with_each_values_status_after_the_api_starts(
         small_study, tmp_path, scheduler):
-    from fastapi.testclient import TestClient
-
-    from service.app import create_app
-    from service.settings import Settings
-
     # the CLI's runner: the first value runs, then the sweep is cancelled (the second never starts)
     data = small_study(name="swept", sweep={"speed_kmh": [200.0, 300.0]})
     study_id = runner.create_study(data, tmp_path)
@@ -44,8 +54,7 @@ def test_a_sweep_run_by_the_cli_is_listed_with_each_values_status_after_the_api_
     # a sweep created and not run (possibly running elsewhere) is not taken
     waiting = runner.create_study(small_study(name="waiting", sweep={"speed_kmh": [200.0, 250.0]}), tmp_path)
 
-    app = create_app(Settings(store=tmp_path, scheduler=scheduler))
-    with TestClient(app, base_url="http://127.0.0.1") as http:
+    with served(tmp_path, scheduler, "first") as http:
         listed = http.get("/studies")
         assert listed.status_code == 200, listed.text
         rows = {row["id"]: row for row in listed.json()["studies"]}
@@ -67,5 +76,5 @@ def test_a_sweep_run_by_the_cli_is_listed_with_each_values_status_after_the_api_
         assert http.get(f"/studies/{study_id}/sweep/0").json()["status"] == "completed"
         assert http.get(f"/studies/{study_id}/summary").json()["status"] == "cancelled"
     # imported once: a second start finds it in the registry
-    with TestClient(create_app(Settings(store=tmp_path, scheduler=scheduler)), base_url="http://127.0.0.1") as http:
+    with served(tmp_path, scheduler, "second") as http:
         assert sorted(row["id"] for row in http.get("/studies").json()["studies"]) == sorted([study_id, completed])

@@ -315,19 +315,25 @@ def test_the_loop_watch_reports_callbacks_that_hold_the_loop(caplog):
 
 # --------------------------------------------------------------------------- the study pages
 def test_the_study_pages_are_one_frame_around_each_pages_content():
+    import asyncio
     from pathlib import Path
 
-    from fastapi.testclient import TestClient
+    import httpx
 
     from service.app import create_app
 
-    http = TestClient(create_app(), base_url="http://127.0.0.1")     # no lifespan: the pages need no service
+    app = create_app()
+
+    async def pages(*urls: str) -> list[httpx.Response]:
+        # the app in this process, without its lifespan (the pages need no service): httpx's own ASGI transport
+        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://127.0.0.1") as http:
+            return [await http.get(url) for url in urls]
+
     script = (Path(__file__).resolve().parent.parent / "service" / "static" / "ui.js").read_text()
     looked_up = set(re.findall(r'getElementById\("([^"]+)"\)', script)) | {"studies"}   # "#studies tbody"
     found = set()
-    for url, name, title in (("/ui", "studies", "tbtss studies"),
-                             ("/ui/studies/small-20260101-000000-abcdef", "study", "tbtss study")):
-        answer = http.get(url)
+    *frames, docs = asyncio.run(pages("/ui", "/ui/studies/small-20260101-000000-abcdef", "/docs"))
+    for answer, name, title in zip(frames, ("studies", "study"), ("tbtss studies", "tbtss study"), strict=True):
         assert answer.status_code == 200 and answer.headers["cache-control"] == "no-cache", answer.text
         html = answer.text
         assert html.startswith("<!doctype html>\n") and html.endswith("</html>\n") and "$" not in html
@@ -340,4 +346,4 @@ def test_the_study_pages_are_one_frame_around_each_pages_content():
         assert own and own.lstrip().startswith("<") and "<body" not in own and "<head" not in own
         found |= set(re.findall(r'id="([^"]+)"', html))
     assert looked_up <= found, looked_up - found       # every element the script looks up is on a page
-    assert http.get("/docs").text.count("<html") == 1  # the documentation pages are served whole
+    assert docs.text.count("<html") == 1  # the documentation pages are served whole
