@@ -28,7 +28,8 @@ name                    what                                                    
 ``sweep-K``             a sweep: the peak mean, the std and the bounds there, and   sweeps
                         each limit's exceedance probability (± its error) against
                         the swept value (group ``sweep``; a categorical axis for
-                        string values)
+                        string values; the response's snapped name, or each
+                        value's x when their pads differ)
 ``sweep-envelope-N``    a sweep with zone responses: each value's envelope along x  sweeps with zone
                         (the running maximum's mean and upper bound, and with a     selectors
                         limit the exceedance probability per position), group
@@ -89,9 +90,10 @@ def catalog(study: StoredStudy) -> dict[str, PlotInfo]:
         from workers.sweep import sweep_responses, zone_group_name
 
         if store.has_group(study.path, "sweep"):
+            group = store.open_group(study.path, "sweep")[["snapped_response", "x"]].load()
             for k, requested in enumerate(sweep_responses(study.spec)):
                 plots[f"sweep-{k}"] = PlotInfo(f"sweep-{k}", f"Against {next(iter(study.spec.sweep))}: "
-                                               f"{labels.response_long_name(requested)}", requested, "")
+                                               f"{_sweep_response_name(group, requested)}", requested, "")
         for n, zone in enumerate(study.spec.zones):
             if store.has_group(study.path, zone_group_name(n)):
                 plots[f"sweep-envelope-{n}"] = PlotInfo(
@@ -611,6 +613,22 @@ def _envelope(study: StoredStudy, n: int, info: PlotInfo) -> Figure:
     return fig
 
 
+def _sweep_response_name(group, response: str) -> str:
+    """The human name of a requested ``response`` in a sweep's plot (title and axis). As the other plots
+    name theirs: by its snapped name (the pad or mid-bay selected, ``at x = 10.148 m``) when every value
+    that was designed selected the same one; else (a sweep of the track's geometry) by the requested
+    name with each value's x. ``group``: the ``sweep`` group (``snapped_response``, ``x``)."""
+    snapped = [str(v) for v in group.snapped_response.sel(response=response).values]
+    distinct = list(dict.fromkeys(name for name in snapped if name))
+    if len(distinct) == 1:
+        return labels.response_long_name(distinct[0])
+    requested = labels.response_long_name(response)
+    if not distinct:                    # no value designed yet
+        return requested
+    xs = ", ".join(f"{float(x):.3f}" for x in group.x.sel(response=response).values if np.isfinite(x))
+    return f"{requested} (per value at x = {xs} m)"
+
+
 def _sweep_axis(group) -> tuple[np.ndarray, list[str] | None]:
     """x positions of the sweep's values and, for string values, their labels (a categorical axis)."""
     values = group.sweep.values
@@ -646,7 +664,7 @@ def _sweep(study: StoredStudy, k: int, info: PlotInfo) -> Figure:
     top.errorbar(x, mean, yerr=figures.std_at_peak.values * factor, fmt="o" if categories else "o-", color="C0",
                  capsize=3,
                  label="peak mean ± std")
-    top.set(ylabel=f"{labels.response_long_name(response)} [{unit}]", title="largest |mean| of each value")
+    top.set(ylabel=f"{_sweep_response_name(group, response)} [{unit}]", title="largest |mean| of each value")
     if limited:
         bottom = axes[1]
         floor = 1e-4

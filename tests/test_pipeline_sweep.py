@@ -143,22 +143,56 @@ def _check_pads(rail: xr.Dataset, pads: list[float]) -> None:
     np.testing.assert_array_equal(rail.x.values, shown)
 
 
+def _designed_sweep(data: dict, store_dir) -> tuple[str, object]:
+    """A sweep whose values ran only their designs (which resolve the names), gathered: (id, root path)."""
+    study_id = runner.create_study(data, store_dir)
+    path = store.study_path(store_dir, study_id)
+    for child in sweep.create_children(store_dir, study_id):
+        ctx, _ = graph.plan_study(store.existing_study_path(sweep.children_dir(path), child), "t0")
+        graph.design_task(ctx)
+    sweep.gather(store_dir, study_id)
+    return study_id, path
+
+
 def test_a_sweep_of_the_sleeper_spacing_names_each_values_own_pad(small_study, tmp_path):
     """The sweep group's snapped names and x are per value: a sweep of the track's geometry selects
     another pad for the same requested x. Only the values' designs run (they resolve the names)."""
     spacings = [0.6, 0.65]
-    data = small_study(sweep={"track.sleeper_spacing": spacings})
-    study_id = runner.create_study(data, tmp_path)
-    path = store.study_path(tmp_path, study_id)
-    for child in sweep.create_children(tmp_path, study_id):
-        ctx, _ = graph.plan_study(store.existing_study_path(sweep.children_dir(path), child), "t0")
-        graph.design_task(ctx)
-    sweep.gather(tmp_path, study_id)
+    _, path = _designed_sweep(small_study(sweep={"track.sleeper_spacing": spacings}), tmp_path)
     rail = xr.open_zarr(path, group="sweep").sel(response="displacement:rail.z@x=10")
     pads = [_pad_x(10.0, s) for s in spacings]
     assert pads[0] != pads[1]
     _check_pads(rail, pads)
     assert np.isnan(rail.peak_mean.values).all()          # nothing was simulated
+
+
+def test_the_sweep_plot_names_its_response_by_the_snapped_name_as_the_other_plots(small_study, tmp_path):
+    """``sweep-K`` (its title and its axis) names the response by the pad its values selected, as every
+    other plot names its response by its snapped name; values on different pads each show their x."""
+    from service import plots
+    from service.results import open_study
+    from workers import labels
+
+    rail = "displacement:rail.z@x=10"
+    study_id, path = _designed_sweep(small_study(sweep={"speed_kmh": [200.0, 300.0]}), tmp_path / "speed")
+    snapped = {str(v) for v in xr.open_zarr(path, group="sweep").snapped_response.sel(response=rail).values}
+    assert len(snapped) == 1 and snapped != {rail}                       # one pad, not at x = 10 exactly
+    name = labels.response_long_name(snapped.pop())
+    parent = open_study(tmp_path / "speed", study_id)
+    assert plots.catalog(parent)["sweep-0"].title == f"Against speed_kmh: {name}"
+    drawn = plots.figure(parent, "sweep-0")
+    assert drawn.axes[0].get_ylabel() == f"{name} [mm]"
+    assert plots.figure(parent, "sweep-1").axes[0].get_ylabel().startswith(     # a vehicle DOF: no x to snap
+        labels.response_long_name("acceleration:car1.body.z") + " [")
+
+    spacings = [0.6, 0.65]
+    study_id, path = _designed_sweep(small_study(sweep={"track.sleeper_spacing": spacings}), tmp_path / "spacing")
+    parent = open_study(tmp_path / "spacing", study_id)
+    ylabel = plots.figure(parent, "sweep-0").axes[0].get_ylabel()
+    assert ylabel.startswith(labels.response_long_name(rail)), ylabel
+    pads = [f"{_pad_x(10.0, s):.3f}" for s in spacings]
+    assert f"(per value at x = {pads[0]}, {pads[1]} m)" in ylabel, ylabel
+    assert plots.catalog(parent)["sweep-0"].title.endswith(ylabel.rsplit(" [", 1)[0])
 
 
 class _Service:
