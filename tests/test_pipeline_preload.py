@@ -37,6 +37,17 @@ def cached_kernel_paths(dask_worker=None):
                    if hasattr(f, "_cache")})
 
 
+def bare_python(code: str, home: Path, *args: str, **env: str) -> str:
+    """The output of ``python -c code args`` started in ``home`` with no cache folder or thread
+    settings (``HOME=home``, this checkout on the path), ``env`` added."""
+    bare = {k: v for k, v in os.environ.items() if k not in BARE}
+    done = subprocess.run([sys.executable, "-c", code, *args], env={**bare, "PYTHONPATH": str(ROOT), "HOME": str(home),
+                                                                    **env},
+                          cwd=home, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
 def pycache_kernels():
     return {p: p.stat().st_mtime_ns for p in (ROOT / "tbtss_core").rglob("__pycache__/*.nb[ic]")}
 
@@ -117,20 +128,15 @@ def test_a_process_that_imports_the_core_with_no_cache_folder_set_caches_outside
     ``tbtss_core`` with no ``NUMBA_CACHE_DIR``, and the contact law's eagerly compiled ufunc was cached
     into ``tbtss_core/model/__pycache__``. Importing ``tbtss_core`` now sets the folder first
     (``tbtss_core.numba_cache``): ``TBTSS_NUMBA_CACHE_DIR``, else ``~/.cache/tbtss/numba/<stamp>``."""
-    env = {k: v for k, v in os.environ.items() if k not in BARE}
-    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path))
     before = pycache_kernels()
     started = time.time_ns()
-    code = ("import os, sys\n"
-            "import tbtss_core.model.contact as contact\n"
-            "print(os.environ['NUMBA_CACHE_DIR'])\n")
-    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode == 0, done.stderr
+    printed = bare_python("import os, sys\n"
+                          "import tbtss_core.model.contact as contact\n"
+                          "print(os.environ['NUMBA_CACHE_DIR'])\n", tmp_path)
     from tbtss_core.numba_cache import source_stamp
 
     folder = tmp_path / ".cache" / "tbtss" / "numba" / source_stamp()
-    assert done.stdout.split() == [str(folder)]
+    assert printed.split() == [str(folder)]
     assert any(folder.rglob("contact.hertz_force-*.nbi"))
     after = pycache_kernels()
     assert [str(p) for p, mtime in after.items() if before.get(p) != mtime or mtime >= started] == []
@@ -169,14 +175,11 @@ def test_a_given_cache_folder_gets_a_folder_per_source_state(tmp_path):
     core = tmp_path / "tbtss_core"
     shutil.copytree(Path(numba_cache.__file__).parent, core, ignore=shutil.ignore_patterns("__pycache__"))
     given, numba_own, default = tmp_path / "given", tmp_path / "numba-own", tmp_path / ".cache" / "tbtss" / "numba"
-    bare = {k: v for k, v in os.environ.items() if k not in BARE}
     roots = {default: {}, given: {"TBTSS_NUMBA_CACHE_DIR": str(given)}, numba_own: {"NUMBA_CACHE_DIR": str(numba_own)},
              given / "both": {"TBTSS_NUMBA_CACHE_DIR": str(given / "both"), "NUMBA_CACHE_DIR": str(numba_own)}}
 
     def folder(**env: str) -> Path:
-        return Path(subprocess.run([sys.executable, "-c", _RULE, str(core / "numba_cache.py")],
-                                   env={**bare, "HOME": str(tmp_path), **env}, text=True, capture_output=True,
-                                   check=True, timeout=120).stdout.strip())
+        return Path(bare_python(_RULE, tmp_path, str(core / "numba_cache.py"), **env).strip())
 
     first = {root: folder(**env) for root, env in roots.items()}
     for root, chosen in first.items():
@@ -200,8 +203,6 @@ def test_numba_imported_before_the_core_caches_into_the_stamped_folder(tmp_path)
     from tbtss_core.numba_cache import source_stamp
 
     given = tmp_path / "given"
-    env = {k: v for k, v in os.environ.items() if k not in BARE}
-    env.update(PYTHONPATH=str(ROOT), HOME=str(tmp_path), NUMBA_CACHE_DIR=str(given))
     code = ("import os, subprocess, sys\n"
             "import numba\n"
             "before = numba.config.CACHE_DIR\n"
@@ -211,10 +212,8 @@ def test_numba_imported_before_the_core_caches_into_the_stamped_folder(tmp_path)
             "                       capture_output=True, text=True, check=True).stdout.split()\n"
             "print(before, os.environ['NUMBA_CACHE_DIR'], numba.config.CACHE_DIR,\n"
             "      contact.hertz_force_and_slope._cache._cache_path, *child)\n")
-    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode == 0, done.stderr
-    before, environment, config, kernel, child_environment, child_config = done.stdout.split()
+    printed = bare_python(code, tmp_path, NUMBA_CACHE_DIR=str(given))
+    before, environment, config, kernel, child_environment, child_config = printed.split()
     folder = str(given / source_stamp())
     assert before == str(given)
     assert environment == config == child_environment == child_config == folder
