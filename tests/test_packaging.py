@@ -66,7 +66,8 @@ def test_lint_type_check_and_pytest_habits_are_configured():
     pytest_options = PROJECT["tool"]["pytest"]["ini_options"]
     assert pytest_options["xfail_strict"] is True
     assert set(pytest_options["filterwarnings"]) == {"error::Warning:tbtss_core", "error::Warning:workers",
-                                                     "error::Warning:service"}
+                                                     "error::Warning:service",
+                                                     "error:Using `httpx` with `starlette.testclient` is deprecated"}
 
 
 def test_a_warning_in_the_projects_code_fails_a_test():
