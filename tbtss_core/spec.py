@@ -511,13 +511,19 @@ class Solver3DSpec(SolverSpec):
 
     track_window: bool = Field(
         False, description="3d model: integrate only the track near the train (from track_window_behind behind the last "
-        "wheelset, or behind the rearmost recorded track point once the train has passed it, to track_window_ahead "
-        "ahead of the first); the rest of the track is at rest. false: the whole track every step.")
+        "wheelset to track_window_ahead ahead of the first, and track_window_record_margin on either side of every "
+        "recorded track point from the time the first wheelset is within track_window_reach of it); the rest of the "
+        "track is at rest. false: the whole track every step.")
     track_window_ahead: Annotated[float, Range(2.0, 1000.0, "m")] = Field(
-        20.0, description="3d track window: its reach ahead of the first wheelset, m.")
+        30.0, description="3d track window: its reach ahead of the first wheelset, m.")
     track_window_behind: Annotated[float, Range(2.0, 1000.0, "m")] = Field(
-        20.0, description="3d track window: its reach behind the last wheelset (and the rearmost recorded track "
-        "point), m.")
+        30.0, description="3d track window: its reach behind the last wheelset, m.")
+    track_window_reach: Annotated[float, Range(0.0, 1e4, "m")] = Field(
+        80.0, description="3d track window: from the time the first wheelset is this close to a recorded track point, "
+        "the window holds track_window_record_margin on either side of it until the run ends (the rail waves that run "
+        "ahead of the train reach it from this far), m.")
+    track_window_record_margin: Annotated[float, Range(2.0, 1000.0, "m")] = Field(
+        70.0, description="3d track window: track held on either side of a recorded track point it covers, m.")
     track_window_layer: Annotated[float, Range(0.0, 100.0, "m")] = Field(
         10.0, description="3d track window: length of the absorbing layer inside each of its ends, m.")
     track_window_damping: Annotated[float, Range(0.0, 1e6, "1/s")] = Field(
@@ -528,7 +534,7 @@ class Solver3DSpec(SolverSpec):
     def _window_holds_its_layers(self) -> Solver3DSpec:
         problems: list[tuple[tuple[str | int, ...], str]] = [((name,), f"must exceed track_window_layer + 6 m = {self.track_window_layer + 6:g} m (the "
                               "window's absorbing layer and its fixed end must stay clear of the wheels)")
-                    for name in ("track_window_ahead", "track_window_behind")
+                    for name in ("track_window_ahead", "track_window_behind", "track_window_record_margin")
                     if self.track_window and getattr(self, name) < self.track_window_layer + 6.0]
         if problems:
             raise located_errors("Solver3DSpec", problems)

@@ -484,11 +484,11 @@ def _springs_by_bay(track: Track3DModel, groups: tuple, rows_of_bays: np.ndarray
     return tuple(sorted_groups), (pointers[0], pointers[1], pointers[2]), reach
 
 
-def _recorded_track_x(model: Model3D) -> float:
-    """x of the rearmost recorded track DOF (+inf if no track DOF is recorded), m."""
+def _recorded_track_xs(model: Model3D) -> np.ndarray:
+    """x of the recorded track DOFs, ascending and unique (empty if no track DOF is recorded), m."""
     track_rows = model.record_kind == 0
     used = model.record_dofs[track_rows][model.record_weights[track_rows] != 0.0]
-    return float(model.track.dof_x[used].min()) if used.size else math.inf
+    return np.unique(model.track.dof_x[used]).astype(float)
 
 
 def _kernel_track(model: Model3D, start: InitialState3D, windows: tuple[int, int, int]) -> newmark3d.Track3D:
@@ -502,6 +502,7 @@ def _kernel_track(model: Model3D, start: InitialState3D, windows: tuple[int, int
     f0, f1, f2 = start.factors
     rows_of_bays = bay_rows(track)
     springs, (p1, p2, p4), reach = _springs_by_bay(track, track.spring_groups(start.fields), rows_of_bays)
+    record_xs = _recorded_track_xs(model)
     order = np.argsort(track.lumped_mass_dofs, kind="stable")
     lm_dofs = track.lumped_mass_dofs[order]
     lm_ptr = np.stack([np.searchsorted(lm_dofs, track.offsets[s] + rows_of_bays[s]) for s in range(3)]).astype(np.int64)
@@ -514,11 +515,12 @@ def _kernel_track(model: Model3D, start: InitialState3D, windows: tuple[int, int
         float(model.spec.track.rail_head_above_axis),
         np.array([windows[0], windows[1], windows[2], windows[2]], dtype=np.int64),
         bool(solver.track_window), float(solver.track_window_ahead), float(solver.track_window_behind),
-        _recorded_track_x(model), float(model.spec.track.sleeper_spacing), int(lay.elements_per_bay), rows_of_bays,
+        float(record_xs[0]) if record_xs.size else math.inf, float(model.spec.track.sleeper_spacing), int(lay.elements_per_bay), rows_of_bays,
         p1, p2, p4, int(reach), lm_ptr, np.zeros(1, dtype=np.int64), *start.effective_rows,
         *[copy(x) for f in start.factors for x in (f.rows, f.inv_d)],
         int(round(solver.track_window_layer / model.spec.track.sleeper_spacing)), float(solver.track_window_damping),
-        np.ascontiguousarray(start.mass.diagonal()[:track.n_dof]), np.array([0, lay.n_sleepers], dtype=np.int64))
+        np.ascontiguousarray(start.mass.diagonal()[:track.n_dof]), np.array([0, lay.n_sleepers], dtype=np.int64),
+        record_xs, float(solver.track_window_reach), float(solver.track_window_record_margin))
 
 
 def window_rows(track: newmark3d.Track3D, wheels: newmark3d.Wheels3D, step: int, dt: float, speed: float
@@ -589,7 +591,8 @@ def start_run_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None)
         "static_residual": start.static.residual, "static_iterations": start.static.iterations,
         "window_dofs": list(windows), "wheelset_band": band,
         "track_window": {"on": kernel_track.window, "ahead_m": kernel_track.window_ahead,
-                         "behind_m": kernel_track.window_behind,
+                         "behind_m": kernel_track.window_behind, "reach_m": kernel_track.window_reach,
+                         "record_margin_m": kernel_track.record_margin,
                          "rear_limit_x": kernel_track.keep_x if math.isfinite(kernel_track.keep_x) else None,
                          "rows_at_start": sum(b - a for a, b in first),
                          "rows_at_end": sum(b - a for a, b in window_rows(kernel_track, kernel_wheels, model.n_steps,

@@ -166,10 +166,10 @@ def _mass_times_part(beam_dof0, beam_m, tors_dof, tors_m, lm_dofs, lm_values, x,
 
 
 @step_piece
-def active_bays(x_rear, x_front, x_start, bay_length, behind, ahead, n_bays):
-    """The sleeper bays [lo, hi) from ``behind`` m behind x_rear to ``ahead`` m ahead of x_front (clipped)."""
-    lo = int(np.floor((x_rear - behind - x_start) / bay_length))
-    hi = int(np.floor((x_front + ahead - x_start) / bay_length)) + 1
+def active_bays(x_rear, x_front, x_start, bay_length, n_bays):
+    """The sleeper bays [lo, hi) that hold the track from x_rear to x_front (clipped to the track)."""
+    lo = int(np.floor((x_rear - x_start) / bay_length))
+    hi = int(np.floor((x_front - x_start) / bay_length)) + 1
     lo = min(max(lo, 0), n_bays)
     hi = min(max(hi, lo), n_bays)
     return lo, hi
@@ -179,8 +179,11 @@ def active_bays(x_rear, x_front, x_start, bay_length, behind, ahead, n_bays):
 def _bays_at(step, dt, speed, track, wheels):
     """The track window's bays [lo, hi) at t = step·Δt (every bay without the window).
 
-    Its rear follows the last wheelset or the rearmost recorded track point (``track.keep_x``),
-    whichever is further back, so that a record at a fixed x stays integrated once reached.
+    It holds the track from ``window_behind`` behind the last wheelset to ``window_ahead`` ahead of
+    the first, and ``record_margin`` on either side of every recorded track point
+    (``track.record_xs``) from the time the first wheelset is within ``window_reach`` of it until
+    the run ends: the records see the rail waves that run ahead of the train over the whole reach,
+    and the track's slowly decaying lateral ringing behind it (docs/model.md §13.9).
     """
     n_bays = track.bay_rows.shape[1] - 1
     if not track.window:
@@ -192,9 +195,14 @@ def _bays_at(step, dt, speed, track, wheels):
         rear = min(rear, x0[k])
         front = max(front, x0[k])
     shift = speed * step * dt
-    rear = min(rear + shift, track.keep_x)
-    return active_bays(rear, front + shift, track.x_start, track.bay_length, track.window_behind,
-                       track.window_ahead, n_bays)
+    rear = min(rear + shift - track.window_behind, track.keep_x - track.record_margin)
+    front += shift
+    cover = front + track.window_ahead
+    for q in range(track.record_xs.shape[0]):
+        x_record = track.record_xs[q]
+        if x_record - front <= track.window_reach:
+            cover = max(cover, x_record + track.record_margin)
+    return active_bays(rear, cover, track.x_start, track.bay_length, n_bays)
 
 
 #: Bays over which the factor of the window's matrix differs from the whole track's beyond its rear's
@@ -532,8 +540,15 @@ class Track3D(NamedTuple):
     window_ahead, window_behind : float
         The window's reach ahead of the first wheelset and behind the last one, m.
     keep_x : float
-        The window's rear never passes ``window_behind`` behind this x (the rearmost recorded track
+        The window's rear never passes ``record_margin`` behind this x (the rearmost recorded track
         point; +inf: none), m.
+    record_xs : ndarray, shape (n_x,)
+        x of the recorded track DOFs, ascending (none: empty), m.
+    window_reach : float
+        The window's front reaches ``record_margin`` beyond a recorded track point from the time the
+        first wheelset is within this distance of it, m.
+    record_margin : float
+        Track the window holds on either side of a recorded track point it covers, m.
     bay_length : float
         Sleeper spacing, m (bay b starts at ``x_start + b·bay_length``).
     elements_per_bay : int
@@ -626,6 +641,9 @@ class Track3D(NamedTuple):
     layer_eta: float
     mass_diag: np.ndarray
     ends: np.ndarray
+    record_xs: np.ndarray
+    window_reach: float
+    record_margin: float
 
 
 class CarSolve(NamedTuple):
