@@ -57,8 +57,9 @@ def test_window_agrees_with_the_whole_track_in_forces_car_bodies_and_track_displ
 @pytest.mark.xfail(strict=True, reason="with the average-acceleration rule (Newmark) the whole track's rail carries "
                    "undamped element modes folded to just below the Nyquist frequency (4.5 kHz at dt = 1e-4 s, 8.3 kHz at "
                    "5e-5 s) at ~1e-1 of the passage peak all along the track, which no window holds (docs/model.md "
-                   "§13.9): measured 1.7e-2 of the peak here, and on the verification train the whole track's precursor "
-                   "is still 1e-1 of the peak 80 m ahead of the train; with HHT-alpha it passes (below)")
+                   "§13.9): measured 4.9e-2 of the peak here (before the train arrives), and on the verification train the "
+                   "whole track's precursor is still 6e-2 of the peak 80 m ahead of the train; with HHT-alpha it passes "
+                   "(below)")
 def test_rail_acceleration_at_a_pad_agrees_to_1e_3(runs):
     full, windowed = runs
     for name in full.dof_names:
@@ -159,3 +160,42 @@ def test_bad_window_values_are_refused_where_they_are(solver, where):
 def test_the_vertical_model_refuses_the_window_by_name():
     with pytest.raises(ValidationError, match="track_window.*3d model"):
         SimulationSpec.model_validate({"train": "1M", "speed_kmh": 250.0, "solver": {"track_window": True}})
+
+
+def _verification_train(scheme: str, **extra):
+    return SimulationSpec.model_validate({"model": "3d", "train": "1M1T", "speed_kmh": 250.0,
+                                          "irregularity": {"spectrum": "german-low"},
+                                          "solver": {"scheme": scheme, **extra.pop("solver", {})}, **extra})
+
+
+@pytest.mark.slow
+def test_the_rail_precursor_ahead_of_the_train_is_below_1e_3_beyond_the_reach_with_hht_only():
+    """What sets track_window_reach: the whole track's rail acceleration at a pad while the first
+    wheelset is still farther than the reach from it, against the pad's passage peak."""
+    pads = (60.0, 72.0, 90.0)  # the pads more than the reach ahead of the train at t = 0
+    names = [f"rail.left.{d}@x={x}" for x in pads for d in ("z", "y")]
+    worst = {}
+    for scheme in ("hht", "newmark"):
+        model = build_model(_verification_train(scheme, output={"record": names}))
+        result = simulate(model)
+        x_front = model.wheel_x0.max() + model.spec.speed * result.time
+        reach = model.spec.solver.track_window_reach
+        worst[scheme] = 0.0
+        for name in names:
+            a = result.response(f"acceleration:{name}")
+            far = float(name.split("=")[1]) - x_front >= reach
+            assert far.any()
+            worst[scheme] = max(worst[scheme], np.abs(a[far]).max() / np.abs(a).max())
+    assert worst["hht"] < 1e-3  # measured 3e-4 (the lateral waves near the pinned–pinned frequency)
+    assert worst["newmark"] > 1e-2  # measured 3e-2: the undamped element modes fill the track
+
+
+@pytest.mark.slow
+def test_verification_train_window_agrees_with_the_whole_track_on_every_record_with_hht():
+    full = simulate(build_model(_verification_train("hht", solver={"track_window": False})))
+    windowed = simulate(build_model(_verification_train("hht", solver={"track_window": True})))
+    assert _error(full.wheel_rail_force, windowed.wheel_rail_force) < 1e-3
+    assert _error(full.lateral_force, windowed.lateral_force) < 1e-3
+    for k, name in enumerate(full.dof_names):
+        assert _error(full.displacement[:, k], windowed.displacement[:, k]) < 1e-3, name
+        assert _error(full.acceleration[:, k], windowed.acceleration[:, k]) < 1e-3, name
