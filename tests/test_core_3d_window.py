@@ -12,7 +12,7 @@ from tbtss_core import SimulationSpec, build_model, simulate
 from tbtss_core.dynamics import newmark3d
 from tbtss_core.dynamics.loop import integrate
 from tbtss_core.dynamics.model3d import window_rows
-from tbtss_core.dynamics.simulate import _outputs
+from tbtss_core.dynamics.simulate import start_output
 
 #: One motor car over a 10 m zone whose record (the pad at 4.92 m) is beyond the window's reach at
 #: t = 0: the front jumps to cover it on the way (100 m of run-in; ~4 s a run on the whole track).
@@ -120,7 +120,7 @@ def test_a_window_over_the_whole_track_is_the_whole_track(runs):
 def _integrated(spec):
     model = build_model(spec)
     run = model.start(None)
-    out = _outputs(model, run)
+    out = start_output(model, run)
     assert integrate(0, model.n_steps, *run.arguments, run.state, out) == 0
     return model, run
 
