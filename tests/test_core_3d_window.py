@@ -54,12 +54,15 @@ def test_window_agrees_with_the_whole_track_in_forces_car_bodies_and_track_displ
     assert _error(full.wheel_rail_force, windowed.wheel_rail_force) > 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="with the average-acceleration rule (Newmark) the whole track's rail carries "
-                   "undamped element modes folded to just below the Nyquist frequency (4.5 kHz at dt = 1e-4 s, 8.3 kHz at "
-                   "5e-5 s) at ~1e-1 of the passage peak all along the track, which no window holds (docs/model.md "
-                   "§13.9): measured 4.9e-2 of the peak here (before the train arrives), and on the verification train the "
-                   "whole track's precursor is still 6e-2 of the peak 80 m ahead of the train; with HHT-alpha it passes "
-                   "(below)")
+NEWMARK_ELEMENT_MODES = (
+    "with the average-acceleration rule (Newmark) the whole track's rail carries undamped element modes folded to "
+    "just below the Nyquist frequency (4.5 kHz at dt = 1e-4 s, 8.3 kHz at 5e-5 s) at ~1e-1 of the passage peak all "
+    "along the track, which no window holds (docs/model.md §13.9): measured 4.9e-2 of the peak here (before the train "
+    "arrives), and on the verification train the whole track's precursor is still 6e-2 of the peak 80 m ahead of the "
+    "train; with HHT-alpha it passes (below)")
+
+
+@pytest.mark.xfail(strict=True, reason=NEWMARK_ELEMENT_MODES)
 def test_rail_acceleration_at_a_pad_agrees_to_1e_3(runs):
     full, windowed = runs
     for name in full.dof_names:
