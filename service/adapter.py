@@ -555,7 +555,7 @@ class StudyService:
         if not address:
             return False
         try:
-            client = await Client(address, asynchronous=True, timeout="5s")
+            client = await Client(address, asynchronous=True, timeout="5s", set_as_default=False)
         except Exception:  # noqa: BLE001 - not yet
             return False
         old, self.client = self.client, client

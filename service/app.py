@@ -135,7 +135,9 @@ async def lifespan(app: FastAPI):
         cluster = await asyncio.to_thread(start_local_cluster, settings.workers, dashboard_port=settings.dashboard_port,
                                           **_local_host(settings))
         address = cluster.scheduler_address
-    client = await Client(address, asynchronous=True, timeout="30s")
+    # not dask's default scheduler: the service's own reads of the store (xarray loads in its threads)
+    # must run here, not queue behind simulations on the cluster's workers (or hang without any)
+    client = await Client(address, asynchronous=True, timeout="30s", set_as_default=False)
     dashboard = cluster.dashboard_link if cluster is not None and cluster.dashboard_link else None
     # plots render in processes of their own: drawn in a thread they compete with the loop for the GIL
     plot_pool = ProcessPoolExecutor(settings.plot_concurrency, mp_context=multiprocessing.get_context("spawn"),

@@ -10,6 +10,7 @@ methods are safe to call from worker threads (the async layer calls them with
 from __future__ import annotations
 
 import errno
+import os
 import sqlite3
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -109,6 +110,14 @@ def store_failure(error: BaseException) -> str | None:
     return None
 
 
+def _mounted_read_only(folder: Path) -> bool:
+    """Whether ``folder``'s file system is mounted read-only (False if that cannot be told)."""
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
 @contextmanager
 def _store_errors(db: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     """Use ``db`` (rows by name) and close it; a failure of the store itself (full, read-only)
@@ -151,6 +160,9 @@ class Registry:
             reason = store_failure(error)
             if reason is None:
                 raise
+            if _mounted_read_only(self.path.parent):
+                # sqlite says only "unable to open" when no WAL files were left to open read-only
+                reason = f"the store is read-only (its file system is mounted read-only: {error})"
             self.read_only = reason    # started on a read-only or full store: serve what is there
 
     @contextmanager

@@ -748,3 +748,20 @@ def test_after_a_scheduler_death_the_api_says_interrupted_and_resumes_its_study_
         if api is not None:
             api.stop()
         _kill(processes)
+
+
+def test_a_registry_opened_on_a_read_only_mount_without_wal_files_says_read_only(tmpfs):
+    # a registry closed cleanly leaves no -wal/-shm files; sqlite then answers a read-only mount with
+    # "unable to open database file", which alone would not tell an operator what is wrong
+    from service.registry import Registry
+
+    path = tmpfs / "registry.sqlite3"
+    Registry(path)
+    assert sorted(p.name for p in tmpfs.iterdir()) == ["registry.sqlite3"]
+    _remount(tmpfs, "ro")
+    try:
+        reopened = Registry(path)
+        assert reopened.read_only is not None and "read-only" in reopened.read_only, reopened.read_only
+        assert reopened.count() == 0                                 # and it still reads
+    finally:
+        _remount(tmpfs, "rw")
