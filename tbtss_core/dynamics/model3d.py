@@ -515,8 +515,7 @@ def _kernel_track(model: Model3D, start: InitialState3D, windows: tuple[int, int
         float(model.spec.track.rail_head_above_axis),
         np.array([windows[0], windows[1], windows[2], windows[2]], dtype=np.int64),
         bool(solver.track_window), float(solver.track_window_ahead), float(solver.track_window_behind),
-        float(record_xs[0]) if record_xs.size else math.inf, float(model.spec.track.sleeper_spacing),
-        int(lay.elements_per_bay), rows_of_bays,
+        float(model.spec.track.sleeper_spacing), int(lay.elements_per_bay), rows_of_bays,
         p1, p2, p4, int(reach), lm_ptr, np.zeros(1, dtype=np.int64), *start.effective_rows,
         *[copy(x) for f in start.factors for x in (f.rows, f.inv_d)],
         int(round(solver.track_window_layer / model.spec.track.sleeper_spacing)), float(solver.track_window_damping),
@@ -594,7 +593,7 @@ def start_run_3d(model: Model3D, fields: Mapping[str, np.ndarray] | None = None)
         "track_window": {"on": kernel_track.window, "ahead_m": kernel_track.window_ahead,
                          "behind_m": kernel_track.window_behind, "reach_m": kernel_track.window_reach,
                          "record_margin_m": kernel_track.record_margin,
-                         "rear_limit_x": kernel_track.keep_x if math.isfinite(kernel_track.keep_x) else None,
+                         "rear_limit_x": float(kernel_track.record_xs[0]) if kernel_track.record_xs.size else None,
                          "rows_at_start": sum(b - a for a, b in first),
                          "rows_at_end": sum(b - a for a, b in window_rows(kernel_track, kernel_wheels, model.n_steps,
                                                                            dt, speed))}}

@@ -195,7 +195,9 @@ def _bays_at(step, dt, speed, track, wheels):
         rear = min(rear, x0[k])
         front = max(front, x0[k])
     shift = speed * step * dt
-    rear = min(rear + shift - track.window_behind, track.keep_x - track.record_margin)
+    rear += shift - track.window_behind
+    if track.record_xs.shape[0] > 0:
+        rear = min(rear, track.record_xs[0] - track.record_margin)
     front += shift
     cover = front + track.window_ahead
     for q in range(track.record_xs.shape[0]):
@@ -539,11 +541,9 @@ class Track3D(NamedTuple):
         Integrate only the track window (:func:`_bays_at`), else the whole track.
     window_ahead, window_behind : float
         The window's reach ahead of the first wheelset and behind the last one, m.
-    keep_x : float
-        The window's rear never passes ``record_margin`` behind this x (the rearmost recorded track
-        point; +inf: none), m.
     record_xs : ndarray, shape (n_x,)
-        x of the recorded track DOFs, ascending (none: empty), m.
+        x of the recorded track DOFs, ascending (none: empty), m; the window's rear never passes
+        ``record_margin`` behind the first of them.
     window_reach : float
         The window's front reaches ``record_margin`` beyond a recorded track point from the time the
         first wheelset is within this distance of it, m.
@@ -618,7 +618,6 @@ class Track3D(NamedTuple):
     window: bool
     window_ahead: float
     window_behind: float
-    keep_x: float
     bay_length: float
     elements_per_bay: int
     bay_rows: np.ndarray
